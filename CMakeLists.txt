@@ -1,0 +1,83 @@
+cmake_minimum_required(VERSION 3.25)
+project(raylab VERSION 0.1.0 LANGUAGES CXX)
+
+# CUDA is optional: the CPU variants, the scene model, experiments and reports build without it.
+option(RAYLAB_ENABLE_CUDA "Build the CUDA variants when nvcc is found" ON)
+option(RAYLAB_SANITIZE "AddressSanitizer + UndefinedBehaviorSanitizer on the CPU code" OFF)
+set(RAYLAB_CUDA_ARCHITECTURES "90" CACHE STRING "CUDA architectures to build for (H100/H200 = 90)")
+
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+
+set(RAYLAB_HAVE_CUDA OFF)
+if(RAYLAB_ENABLE_CUDA)
+  include(CheckLanguage)
+  check_language(CUDA)
+  if(CMAKE_CUDA_COMPILER)
+    set(CMAKE_CUDA_ARCHITECTURES ${RAYLAB_CUDA_ARCHITECTURES})
+    enable_language(CUDA)
+    set(CMAKE_CUDA_STANDARD 17)
+    set(CMAKE_CUDA_STANDARD_REQUIRED ON)
+    find_package(CUDAToolkit REQUIRED)
+    set(RAYLAB_HAVE_CUDA ON)
+    message(STATUS "raylab: CUDA ${CMAKE_CUDA_COMPILER_VERSION} found, building CUDA variants for sm_${RAYLAB_CUDA_ARCHITECTURES}")
+  else()
+    message(STATUS "raylab: no nvcc found, building without the CUDA variants")
+  endif()
+else()
+  message(STATUS "raylab: CUDA disabled (RAYLAB_ENABLE_CUDA=OFF)")
+endif()
+
+find_package(CLI11 CONFIG REQUIRED)
+find_package(nlohmann_json 3.10 CONFIG REQUIRED)
+find_package(tinyobjloader CONFIG REQUIRED)
+find_package(PNG REQUIRED)
+find_package(OpenMP REQUIRED COMPONENTS CXX)
+find_package(GTest REQUIRED)
+find_package(embree 3 CONFIG QUIET)
+set(RAYLAB_HAVE_EMBREE ${embree_FOUND})
+find_path(STB_INCLUDE_DIR stb/stb_image_write.h REQUIRED)
+
+# NVTX3 is header-only; take it from the toolkit when there is one, so CPU-only builds still
+# annotate when the headers exist.
+set(RAYLAB_HAVE_NVTX OFF)
+if(NOT TARGET CUDA::nvtx3)
+  find_package(CUDAToolkit QUIET)
+endif()
+if(TARGET CUDA::nvtx3)
+  set(RAYLAB_HAVE_NVTX ON)
+endif()
+set(RAYLAB_HAVE_CUPTI OFF)
+if(RAYLAB_HAVE_CUDA AND TARGET CUDA::cupti)
+  set(RAYLAB_HAVE_CUPTI ON)
+endif()
+
+# Warnings on our code only.
+add_library(raylab_warnings INTERFACE)
+target_compile_options(raylab_warnings INTERFACE
+  $<$<COMPILE_LANGUAGE:CXX>:-Wall -Wextra -Wpedantic -Wno-missing-field-initializers>
+  $<$<COMPILE_LANGUAGE:CUDA>:-Xcompiler=-Wall,-Wextra --expt-relaxed-constexpr -lineinfo>)
+if(RAYLAB_SANITIZE)
+  add_compile_options($<$<COMPILE_LANGUAGE:CXX>:-fsanitize=address,undefined>
+                      $<$<COMPILE_LANGUAGE:CXX>:-fno-omit-frame-pointer>)
+  add_link_options(-fsanitize=address,undefined)
+endif()
+
+execute_process(COMMAND git rev-parse --short=12 HEAD WORKING_DIRECTORY ${CMAKE_SOURCE_DIR}
+                OUTPUT_VARIABLE RAYLAB_GIT_COMMIT OUTPUT_STRIP_TRAILING_WHITESPACE ERROR_QUIET)
+if(NOT RAYLAB_GIT_COMMIT)
+  set(RAYLAB_GIT_COMMIT "unknown")
+endif()
+
+include(CTest)
+add_subdirectory(renderers)
+add_subdirectory(profiling)
+add_subdirectory(experiments)
+add_subdirectory(cli)
+if(BUILD_TESTING)
+  add_subdirectory(tests)
+endif()

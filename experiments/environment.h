@@ -1,0 +1,27 @@
+// What a result must carry to be trusted later: the build and the machine it ran on.
+#pragma once
+
+#include <nlohmann/json.hpp>
+#include <string>
+
+namespace raylab {
+
+struct BuildInfo {
+  std::string version, git_commit, build_type, compiler, cxx_flags, cuda_architectures;
+  bool cuda = false, cupti = false, nvtx = false, openmp = false, embree = false;
+  int openmp_threads = 0;
+};
+
+BuildInfo build_info();
+nlohmann::json build_info_json();
+
+// Host: name, CPU model, logical cores, memory. GPUs: from query_gpus(), with driver and
+// runtime versions, or the reason there are none.
+nlohmann::json host_info_json();
+nlohmann::json gpu_info_json();
+
+// Where raylab's own scripts live (reports/*.py): $RAYLAB_SOURCE_DIR, else the source tree
+// it was built from.
+std::string source_dir();
+
+}  // namespace raylab

@@ -1,0 +1,17 @@
+# NVTX helpers, timers, the CUPTI collector and the metric catalog.
+file(GLOB RAYLAB_PROFILING_SOURCES CONFIGURE_DEPENDS *.cpp)
+if(RAYLAB_HAVE_CUDA)
+  file(GLOB RAYLAB_PROFILING_CUDA_SOURCES CONFIGURE_DEPENDS *.cu)
+  list(APPEND RAYLAB_PROFILING_SOURCES ${RAYLAB_PROFILING_CUDA_SOURCES})
+endif()
+add_library(raylab_profiling STATIC ${RAYLAB_PROFILING_SOURCES})
+target_include_directories(raylab_profiling PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(raylab_profiling PUBLIC raylab_renderers nlohmann_json::nlohmann_json
+                                       PRIVATE raylab_warnings)
+if(RAYLAB_HAVE_CUDA)
+  target_link_libraries(raylab_profiling PUBLIC CUDA::cudart_static)
+endif()
+if(RAYLAB_HAVE_CUPTI)
+  target_link_libraries(raylab_profiling PUBLIC CUDA::cupti)
+  target_compile_definitions(raylab_profiling PUBLIC RAYLAB_HAVE_CUPTI=1)
+endif()

@@ -1,0 +1,32 @@
+// A non-owning view of a scene's arrays: what a renderer reads. The host Scene (renderers/scene)
+// hands one out for its own vectors; a CUDA variant builds one over device copies.
+#pragma once
+
+#include "scene_types.h"
+
+namespace raylab {
+
+struct SceneView {
+  const Vec4f* spheres = nullptr;  // centre xyz, radius w
+  const uint32_t* sphere_material = nullptr;
+  uint32_t sphere_count = 0;
+
+  const Vec3f* vertices = nullptr;
+  const Vec3u* triangles = nullptr;  // vertex indices
+  const uint32_t* triangle_material = nullptr;
+  uint32_t vertex_count = 0;
+  uint32_t triangle_count = 0;
+
+  const Material* materials = nullptr;
+  uint32_t material_count = 0;
+
+  const Light* lights = nullptr;
+  uint32_t light_count = 0;
+
+  Vec3f ambient{1, 1, 1};  // ambient light colour times intensity
+  Vec3f background{0, 0, 0};
+  Camera camera;
+  uint32_t features = 0;
+};
+
+}  // namespace raylab

@@ -1,0 +1,44 @@
+// The renderer contract every variant implements (docs/design.md, "Renderer contract").
+#pragma once
+
+#include <cstdint>
+#include <memory>
+#include <stdexcept>
+#include <string>
+
+#include "renderers/core/image.h"
+#include "renderers/scene/scene.h"
+
+namespace raylab {
+
+struct RenderSettings {
+  uint32_t width = 0;   // 0: the scene camera's resolution
+  uint32_t height = 0;
+  uint32_t spp = 1;        // samples per pixel; 1 = one ray through the pixel centre
+  uint32_t max_depth = 5;  // rays in a path: 1 = camera rays only, no reflection/refraction
+  uint64_t seed = 1;
+  int threads = 0;  // CPU variants: 0 = OMP_NUM_THREADS or all cores
+};
+
+struct RenderStats {
+  double render_ms = 0;   // wall time of render() on the host
+  double kernel_ms = -1;  // GPU variants: render kernels by CUDA events; -1 on the CPU
+  uint64_t rays = 0;      // camera + secondary + shadow rays traced
+};
+
+// What a scene asks of a variant that the variant cannot do.
+class UnsupportedScene : public std::runtime_error {
+ public:
+  using std::runtime_error::runtime_error;
+};
+
+class Renderer {
+ public:
+  virtual ~Renderer() = default;
+  // Build acceleration structures, upload: timed separately from render().
+  virtual void prepare(const Scene& scene, const RenderSettings& settings) = 0;
+  // The measured work: one frame into `image` (resized to the settings' resolution).
+  virtual RenderStats render(Image& image) = 0;
+};
+
+}  // namespace raylab
