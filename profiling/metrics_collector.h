@@ -1,0 +1,61 @@
+// Hardware metrics of CUDA kernels from the CUPTI range profiler (auto range, kernel replay:
+// one range per launch, every metric of the list from the same launch), and host counters for
+// CPU variants. Metrics come from a pass separate from the timed runs: replay serializes and
+// re-runs kernels, so their durations mean nothing.
+#pragma once
+
+#include <cstdint>
+#include <functional>
+#include <map>
+#include <nlohmann/json.hpp>
+#include <string>
+#include <vector>
+
+namespace raylab {
+
+struct MetricValue {
+  double value = 0;
+  std::string unit;
+  std::vector<std::string> source;  // the hardware metrics it was computed from
+};
+
+struct KernelMetrics {
+  std::string name;
+  int launch = 0;  // launch order within the profiled work
+  std::map<std::string, MetricValue> values;
+};
+
+struct MetricsResult {
+  std::string status = "not requested";  // "ok" | "unavailable" | "not requested"
+  std::string reason;
+  int passes = 0;
+  double collection_ms = 0;
+  std::vector<KernelMetrics> kernels;
+  // Aggregated over kernels: sums for counts, duration-weighted means for rates/percentages.
+  std::map<std::string, MetricValue> values;
+};
+
+// Runs `work` (which launches CUDA kernels, e.g. one renderer->render(image)) under the CUPTI
+// range profiler with auto range + kernel replay. Never throws for the expected failures (no
+// GPU, no permission, CUPTI missing, unsupported metric): returns status "unavailable" with a
+// one-line reason. Exceptions thrown by `work` itself propagate.
+MetricsResult collect_gpu_metrics(const std::vector<std::string>& metrics,
+                                  const std::function<void()>& work);
+
+nlohmann::json to_json(const MetricsResult& r);
+
+struct CpuCounters {
+  double wall_ms = 0, cpu_time_ms = 0;
+  long peak_rss_bytes = 0;
+  bool hw_available = false;
+  std::string hw_reason;  // why the hardware counters are unavailable
+  uint64_t instructions = 0, cycles = 0, branch_misses = 0;
+};
+
+// Runs `work` once on this thread, with perf_event_open counters (inherited by threads it
+// starts, e.g. OpenMP workers) where the kernel allows them.
+CpuCounters measure_cpu(const std::function<void()>& work);
+
+nlohmann::json to_json(const CpuCounters& c);
+
+}  // namespace raylab
