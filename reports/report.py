@@ -1,0 +1,126 @@
+#!/usr/bin/env -S /usr/bin/python3
+"""raylab report: the paper's tables, charts and an HTML report from one results file.
+
+  report.py RESULTS [-o DIR] [--format md,csv,latex,html] [--baseline-variant NAME]
+            [--stat median|mean] [--time wall|kernel] [--error-metric rmse|relative_mse]
+            [--no-charts]
+
+Writes into DIR (default: RESULTS without its extension, plus "-report"):
+  tables.md, tables.tex, csv/<table>.csv, charts/<chart>.png|.svg + charts/charts.json,
+  report.html (self-contained).
+Exit status: 0 written, 2 bad input (unreadable or invalid results file, bad option), 1 other.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+
+import raylab_results  # noqa: E402
+import tables  # noqa: E402
+
+FORMATS = ("md", "csv", "latex", "html")
+
+
+def default_output_dir(results_path: str) -> str:
+    base = results_path
+    for ext in (".jsonl", ".json"):
+        if base.endswith(ext):
+            base = base[: -len(ext)]
+    return base + "-report"
+
+
+def parse_formats(text: str) -> list[str]:
+    formats = [f.strip().lower() for f in text.split(",") if f.strip()]
+    bad = [f for f in formats if f not in FORMATS]
+    if bad or not formats:
+        raise ValueError(f"--format: unknown {', '.join(bad) or '(empty)'}; choose from "
+                         f"{','.join(FORMATS)}")
+    return formats
+
+
+def make_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="raylab report", description=__doc__.split("\n")[1])
+    p.add_argument("results", help="results file (RESULTS.json or RESULTS.json.jsonl)")
+    p.add_argument("-o", "--output-dir", help="where to write (default: RESULTS-report/)")
+    p.add_argument("--format", default=",".join(FORMATS),
+                   help="comma-separated: md, csv, latex, html (default: all)")
+    p.add_argument("--baseline-variant", help="relative times against this variant "
+                                              "(default: the first in the file)")
+    p.add_argument("--stat", choices=("median", "mean"), default="median",
+                   help="central value of the timed runs (default: median)")
+    p.add_argument("--time", choices=("wall", "kernel"), default="wall",
+                   help="wall time, or kernel time where measured (default: wall)")
+    p.add_argument("--error-metric", choices=("rmse", "relative_mse"), default="rmse",
+                   help="error axis of the speed-vs-error chart (default: rmse)")
+    p.add_argument("--no-charts", action="store_true", help="skip the charts")
+    return p
+
+
+def run(argv: list[str]) -> int:
+    args = make_parser().parse_args(argv)
+    try:
+        formats = parse_formats(args.format)
+        results = raylab_results.load(args.results)
+        opts = tables.Options(stat=args.stat, time=args.time,
+                              baseline_variant=args.baseline_variant)
+        table_list = tables.build_tables(results, opts)
+    except (raylab_results.ResultsError, ValueError) as e:
+        print(f"raylab report: error: {e}", file=sys.stderr)
+        return 2
+    for w in results.warnings:
+        print(f"raylab report: warning: {w}", file=sys.stderr)
+    if not results.records:
+        print("raylab report: warning: the results file has no records", file=sys.stderr)
+    out = args.output_dir or default_output_dir(args.results)
+    os.makedirs(out, exist_ok=True)
+    written = []
+    heading = f"raylab report: {results.experiment_name}"
+    if "md" in formats:
+        path = os.path.join(out, "tables.md")
+        with open(path, "w", encoding="utf-8") as f:
+            f.write(tables.to_markdown(table_list, heading))
+        written.append(path)
+    if "csv" in formats:
+        os.makedirs(os.path.join(out, "csv"), exist_ok=True)
+        for t in table_list:
+            path = os.path.join(out, "csv", f"{t.key}.csv")
+            with open(path, "w", encoding="utf-8", newline="") as f:
+                f.write(tables.to_csv(t))
+            written.append(path)
+    if "latex" in formats:
+        path = os.path.join(out, "tables.tex")
+        with open(path, "w", encoding="utf-8") as f:
+            f.write(tables.to_latex(table_list))
+        written.append(path)
+    charts = []
+    if not args.no_charts:
+        import charts as charts_mod  # matplotlib is slow to import; only when drawing
+
+        charts = charts_mod.draw_charts(results, os.path.join(out, "charts"), opts,
+                                        args.error_metric)
+        written += [f for c in charts for f in c["files"]]
+    if "html" in formats:
+        import html_report
+
+        written.append(html_report.write_html(results, table_list, charts,
+                                              os.path.join(out, "report.html")))
+    print(f"raylab report: {len(table_list)} tables, {len(charts)} charts from "
+          f"{len(results.records)} records -> {out}/")
+    for path in written:
+        print(f"  {os.path.relpath(path, out)}")
+    return 0
+
+
+def main() -> int:
+    try:
+        return run(sys.argv[1:])
+    except KeyboardInterrupt:
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())
