@@ -29,7 +29,8 @@ import tables  # noqa: E402
 import units  # noqa: E402
 from raylab_results import Record, Results  # noqa: E402
 
-plt.rcParams.update({"svg.hashsalt": "raylab", "figure.dpi": 110, "axes.grid": True,
+# svg.fonttype none: text stays text in the SVG, so it can be edited and searched.
+plt.rcParams.update({"svg.hashsalt": "raylab", "svg.fonttype": "none", "figure.dpi": 110, "axes.grid": True,
                      "grid.alpha": 0.3, "font.size": 9})
 MARKERS = "osD^vP*Xh<>"
 ERROR_LABEL = {"rmse": "RMSE vs converged image (linear radiance)",

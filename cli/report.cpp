@@ -1,0 +1,117 @@
+// raylab report: the paper's tables, charts and a self-contained HTML report from a results
+// file. The work is done by reports/report.py (matplotlib draws the charts); this command
+// parses the arguments, so --help and usage errors look like every other raylab command, and
+// runs the script with them as argv entries (no shell in between).
+#include <spawn.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <cerrno>
+#include <cstdio>
+#include <cstring>
+#include <iostream>
+#include <memory>
+#include <sstream>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+#include "cli/command.h"
+#include "experiments/environment.h"
+
+extern char** environ;
+
+namespace raylab::cli {
+namespace {
+
+constexpr const char* kPython = "/usr/bin/python3";
+
+// Runs `python3 <source_dir>/reports/<script> args...` and returns its exit status.
+int run_report_script(const std::string& script, const std::vector<std::string>& args) {
+  const std::string path = source_dir() + "/reports/" + script;
+  if (access(path.c_str(), R_OK) != 0)
+    throw std::runtime_error(path + ": " + std::strerror(errno) +
+                             " (set RAYLAB_SOURCE_DIR to the raylab source tree)");
+  std::vector<std::string> words = {kPython, path};
+  words.insert(words.end(), args.begin(), args.end());
+  std::vector<char*> argv;
+  for (std::string& w : words) argv.push_back(w.data());
+  argv.push_back(nullptr);
+  std::cout.flush();
+  std::fflush(stdout);
+  pid_t pid = 0;
+  if (int rc = posix_spawn(&pid, kPython, nullptr, nullptr, argv.data(), environ); rc != 0)
+    throw std::runtime_error(std::string("cannot run ") + kPython + ": " + std::strerror(rc) +
+                             " (install python3, python3-matplotlib and python3-numpy)");
+  int status = 0;
+  while (waitpid(pid, &status, 0) < 0)
+    if (errno != EINTR) throw std::runtime_error(std::string("waitpid: ") + std::strerror(errno));
+  if (WIFEXITED(status)) return WEXITSTATUS(status);
+  if (WIFSIGNALED(status))
+    std::fprintf(stderr, "raylab: error: %s stopped by signal %d\n", script.c_str(),
+                 WTERMSIG(status));
+  return 1;
+}
+
+struct ReportOptions {
+  std::string results, output_dir, formats = "md,csv,latex,html", baseline_variant;
+  std::string stat = "median", time = "wall", error_metric = "rmse";
+  bool no_charts = false;
+};
+
+void check_formats(const std::string& list) {
+  std::stringstream in(list);
+  std::string f;
+  int n = 0;
+  while (std::getline(in, f, ',')) {
+    if (f.empty()) continue;
+    if (f != "md" && f != "csv" && f != "latex" && f != "html")
+      throw UsageError("--format: unknown format '" + f + "' (choose from md,csv,latex,html)");
+    ++n;
+  }
+  if (n == 0) throw UsageError("--format: empty list (choose from md,csv,latex,html)");
+}
+
+const CommandRegistrar kReport{
+    60, [](CLI::App& app) {
+      auto* cmd = app.add_subcommand(
+          "report",
+          "Tables (Markdown, CSV, LaTeX), charts (PNG, SVG) and a self-contained HTML report from "
+          "a results file");
+      auto opts = std::make_shared<ReportOptions>();
+      cmd->add_option("results", opts->results, "Results file: RESULTS.json or RESULTS.json.jsonl")
+          ->required();
+      cmd->add_option("-o,--output-dir", opts->output_dir,
+                      "Directory to write into (default: RESULTS without extension + \"-report\")");
+      cmd->add_option("--format", opts->formats,
+                      "Comma-separated outputs: md, csv, latex, html (charts are always drawn)")
+          ->capture_default_str();
+      cmd->add_option("--baseline-variant", opts->baseline_variant,
+                      "Relative times against this variant (default: the first in the file)");
+      cmd->add_option("--stat", opts->stat, "Central value of the timed runs")
+          ->check(CLI::IsMember({"median", "mean"}))
+          ->capture_default_str();
+      cmd->add_option("--time", opts->time, "Wall time, or kernel time where measured")
+          ->check(CLI::IsMember({"wall", "kernel"}))
+          ->capture_default_str();
+      cmd->add_option("--error-metric", opts->error_metric,
+                      "Error axis of the speed-vs-error chart")
+          ->check(CLI::IsMember({"rmse", "relative_mse"}))
+          ->capture_default_str();
+      cmd->add_flag("--no-charts", opts->no_charts, "Skip the charts");
+      cmd->callback([opts] {
+        check_formats(opts->formats);
+        std::vector<std::string> args = {"--format",       opts->formats,     "--stat",
+                                         opts->stat,       "--time",          opts->time,
+                                         "--error-metric", opts->error_metric};
+        if (!opts->output_dir.empty()) args.insert(args.end(), {"--output-dir", opts->output_dir});
+        if (!opts->baseline_variant.empty())
+          args.insert(args.end(), {"--baseline-variant", opts->baseline_variant});
+        if (opts->no_charts) args.push_back("--no-charts");
+        args.insert(args.end(), {"--", opts->results});
+        throw ExitCode{run_report_script("report.py", args)};
+      });
+    }};
+
+}  // namespace
+}  // namespace raylab::cli
