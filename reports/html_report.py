@@ -77,7 +77,12 @@ def png_data_uri(png: bytes) -> str:
     return "data:image/png;base64," + base64.b64encode(png).decode("ascii")
 
 
+MAX_INLINE_WIDTH = 800  # wider renders are shown downsampled, to keep the file small
+
+
 def image_png(linear: np.ndarray) -> bytes:
+    step = -(-linear.shape[1] // MAX_INLINE_WIDTH)  # ceil: 1 keeps every pixel
+    linear = linear[::step, ::step]
     buf = io.BytesIO()
     plt.imsave(buf, (srgb_encode(linear) * 255 + 0.5).astype(np.uint8), format="png")
     return buf.getvalue()
@@ -172,6 +177,7 @@ def _images_section(results: Results) -> str:
            "heat map is |test \u2212 reference| in linear radiance, averaged over R, G, B, "
            f"against the <code>{REFERENCE_VARIANT}</code> variant at the same point.</p>"]
     cache: dict[str, np.ndarray | str] = {}
+    ref_png: dict[int, str] = {}
 
     def load(rec: Record) -> np.ndarray | str:
         path = results.resolve(rec.raw["image"])
@@ -211,9 +217,11 @@ def _images_section(results: Results) -> str:
                            "no heat map</p>")
             else:
                 heat, vmax = heatmap_png(img, ref_img)
+                if id(ref_img) not in ref_png:
+                    ref_png[id(ref_img)] = png_data_uri(image_png(ref_img))
                 rmse = float(np.sqrt(np.mean((img.astype(np.float64) - ref_img) ** 2)))
                 out.append(f'<figure><img alt="reference render" class="render" '
-                           f'src="{png_data_uri(image_png(ref_img))}"><figcaption>'
+                           f'src="{ref_png[id(ref_img)]}"><figcaption>'
                            f"{REFERENCE_VARIANT}</figcaption></figure>")
                 out.append(f'<figure><img alt="{e(rec.variant)} error heat map" class="heat" '
                            f'src="{png_data_uri(heat)}"><figcaption>|{e(rec.variant)} \u2212 '
