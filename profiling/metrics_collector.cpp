@@ -46,35 +46,6 @@ MetricsResult unavailable(std::string reason) {
 // The kernel duration weights rates and percentages when kernels are aggregated.
 constexpr const char* kDurationMetric = "gpu__time_duration.sum";
 
-// Fills result.values from result.kernels.
-void aggregate(const std::vector<CatalogMetric>& resolved, const std::vector<double>& durations,
-               MetricsResult& result) {
-  for (const CatalogMetric& m : resolved) {
-    const bool additive = metric_is_additive(m);
-    double sum = 0, weighted = 0, weights = 0;
-    size_t count = 0;
-    for (size_t k = 0; k < result.kernels.size(); ++k) {
-      auto it = result.kernels[k].values.find(m.name);
-      if (it == result.kernels[k].values.end()) continue;
-      double v = it->second.value;
-      double w = k < durations.size() ? durations[k] : 0;
-      sum += v;
-      weighted += v * w;
-      weights += w;
-      ++count;
-    }
-    if (count == 0) continue;
-    MetricValue mv;
-    mv.unit = result.kernels.front().values.at(m.name).unit;
-    mv.source = m.hw_metrics;
-    if (additive)
-      mv.value = sum;
-    else
-      mv.value = weights > 0 ? weighted / weights : sum / static_cast<double>(count);
-    result.values[m.name] = mv;
-  }
-}
-
 #ifdef RAYLAB_HAVE_CUPTI
 
 std::string cuda_error(const char* call, cudaError_t e) {
@@ -444,9 +415,14 @@ MetricsResult collect_gpu_metrics(const std::vector<std::string>& metrics,
   if (metrics.empty()) return MetricsResult{};
   std::vector<CatalogMetric> resolved;
   std::vector<std::string> hw;
+  std::vector<std::string> names;
   try {
-    for (const std::string& m : metrics) resolved.push_back(resolve_metric(m));
-    hw = hw_metrics_for(metrics);
+    // Entries may themselves be lists ("paper", "a,b"): expand them.
+    for (const std::string& entry : metrics)
+      for (const std::string& n : expand_metric_list(entry))
+        if (std::find(names.begin(), names.end(), n) == names.end()) names.push_back(n);
+    for (const std::string& m : names) resolved.push_back(resolve_metric(m));
+    hw = hw_metrics_for(names);
   } catch (const std::invalid_argument& e) {
     return unavailable(e.what());
   }
@@ -465,7 +441,7 @@ MetricsResult collect_gpu_metrics(const std::vector<std::string>& metrics,
 
   MetricsResult result;
   std::vector<std::map<std::string, double>> ranges;
-  std::vector<std::string> names;
+  std::vector<std::string> launch_names;
   size_t dropped = 0;
   std::map<std::string, std::string> hw_units;
   {
@@ -478,14 +454,13 @@ MetricsResult collect_gpu_metrics(const std::vector<std::string>& metrics,
     if (std::string e = run.stop(); !e.empty()) return unavailable(e);
     if (std::string e = run.decode(ranges, dropped); !e.empty()) return unavailable(e);
     result.passes = run.passes();
-    names = run.launch_names();
+    launch_names = run.launch_names();
   }
 
-  std::vector<double> durations;
   for (size_t i = 0; i < ranges.size(); ++i) {
     KernelMetrics k;
     k.launch = static_cast<int>(i);
-    k.name = i < names.size() ? names[i] : "kernel #" + std::to_string(i);
+    k.name = i < launch_names.size() ? launch_names[i] : "kernel #" + std::to_string(i);
     for (const CatalogMetric& m : resolved) {
       MetricValue v;
       try {
@@ -497,22 +472,56 @@ MetricsResult collect_gpu_metrics(const std::vector<std::string>& metrics,
       v.source = m.hw_metrics;
       k.values[m.name] = std::move(v);
     }
-    durations.push_back(ranges[i].count(kDurationMetric) ? ranges[i].at(kDurationMetric) : 0);
+    k.duration_ns = ranges[i].count(kDurationMetric) ? ranges[i].at(kDurationMetric) : 0;
     result.kernels.push_back(std::move(k));
   }
-  aggregate(resolved, durations, result);
+  result.values = aggregate_metric_values(result.kernels);
   result.status = "ok";
   if (result.kernels.empty())
     result.reason = "the profiled work launched no kernel";
   else if (dropped > 0)
     result.reason = std::to_string(dropped) + " launches past the first " +
                     std::to_string(RangeProfilerRun::kMaxRanges) + " were not profiled";
-  else if (!names.empty() && names.size() != ranges.size())
-    result.reason = "saw " + std::to_string(names.size()) + " launches but " +
+  else if (launch_names.size() != ranges.size())
+    result.reason = "saw " + std::to_string(launch_names.size()) + " launches but " +
                     std::to_string(ranges.size()) + " profiled ranges; kernel names may be off";
   result.collection_ms = ms_since(start);
   return result;
 #endif
+}
+
+std::map<std::string, MetricValue> aggregate_metric_values(
+    const std::vector<KernelMetrics>& kernels) {
+  struct Sums {
+    double sum = 0, weighted = 0, weights = 0;
+    size_t count = 0;
+    const MetricValue* first = nullptr;
+  };
+  std::map<std::string, Sums> sums;
+  for (const KernelMetrics& k : kernels)
+    for (const auto& [name, v] : k.values) {
+      Sums& s = sums[name];
+      s.sum += v.value;
+      s.weighted += v.value * k.duration_ns;
+      s.weights += k.duration_ns;
+      ++s.count;
+      if (!s.first) s.first = &v;
+    }
+  std::map<std::string, MetricValue> out;
+  for (const auto& [name, s] : sums) {
+    bool additive = false;
+    try {
+      additive = metric_is_additive(resolve_metric(name));
+    } catch (const std::invalid_argument&) {
+    }
+    MetricValue mv = *s.first;
+    if (additive)
+      mv.value = s.sum;
+    else
+      mv.value = s.weights > 0 ? s.weighted / s.weights : s.sum / static_cast<double>(s.count);
+    out[name] = std::move(mv);
+  }
+  return out;
 }
 
 nlohmann::json to_json(const MetricsResult& r) {

@@ -23,6 +23,9 @@ struct KernelMetrics {
   std::string name;
   int launch = 0;  // launch order within the profiled work
   std::map<std::string, MetricValue> values;
+  // gpu__time_duration.sum of this launch in the metrics pass: the weight for aggregation
+  // (replay serializes kernels, so never a timing).
+  double duration_ns = 0;
 };
 
 struct MetricsResult {
@@ -43,6 +46,10 @@ MetricsResult collect_gpu_metrics(const std::vector<std::string>& metrics,
                                   const std::function<void()>& work);
 
 nlohmann::json to_json(const MetricsResult& r);
+
+// Aggregates kernels' values as MetricsResult::values does (sums for counts, duration-weighted
+// means for rates and percentages); used for the whole frame and per kernel name.
+std::map<std::string, MetricValue> aggregate_metric_values(const std::vector<KernelMetrics>& kernels);
 
 struct CpuCounters {
   double wall_ms = 0, cpu_time_ms = 0;

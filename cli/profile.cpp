@@ -1,0 +1,297 @@
+// raylab profile: one variant on one scene, with the paper's metrics (CUPTI range profiler,
+// kernel replay) per kernel in the form of the paper's Table 1, kernel times from a separate
+// traced run, or, for a CPU variant, wall/CPU time, peak memory and hardware counters.
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <fstream>
+#include <iostream>
+#include <limits>
+#include <map>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "cli/command.h"
+#include "profiling/activity_trace.h"
+#include "profiling/metric_catalog.h"
+#include "profiling/metrics_collector.h"
+#include "profiling/nvtx.h"
+#include "renderers/registry.h"
+#include "renderers/scene/scene_json.h"
+
+namespace raylab::cli {
+namespace {
+
+struct ProfileOptions {
+  std::string scene_file;
+  std::string variant;
+  RenderSettings settings;
+  std::string metrics = "paper";
+  std::string json_file;
+  bool list_metrics = false;
+};
+
+void list_metrics() {
+  std::printf("%-34s %-18s %s\n", "metric", "unit", "description");
+  for (const CatalogMetric& m : metric_catalog()) {
+    std::printf("%-34s %-18s %s\n", m.name.c_str(), m.unit.c_str(), m.description.c_str());
+    std::printf("%-34s %-18s = %s\n", "", "", m.formula.c_str());
+  }
+  std::printf(
+      "\n--metrics paper = %s\n--metrics all = the catalog above; raw hardware metric names "
+      "(e.g. smsp__inst_executed.sum) are accepted too.\n",
+      [] {
+        std::string s;
+        for (const std::string& n : expand_metric_list("paper")) s += (s.empty() ? "" : ",") + n;
+        return s;
+      }()
+          .c_str());
+}
+
+// "2.6201 GB/s", "18.19 %", "1234567": as the paper's table prints them.
+std::string format_value(double v, const std::string& unit) {
+  char buf[64];
+  if (!std::isfinite(v)) return "n/a";
+  if (unit == "%") {
+    std::snprintf(buf, sizeof buf, "%.2f%%", v);
+    return buf;
+  }
+  const bool per_second = unit.size() > 2 && unit.ends_with("/s");
+  const bool bytes = unit.starts_with("bytes") || unit.starts_with("byte");
+  if (per_second || bytes) {
+    static const char* prefixes[] = {"", "K", "M", "G", "T", "P"};
+    int p = 0;
+    double x = v;
+    while (std::fabs(x) >= 1000 && p < 5) {
+      x /= 1000;
+      ++p;
+    }
+    std::string base = bytes ? "B" : unit.substr(0, unit.size() - 2);
+    std::snprintf(buf, sizeof buf, "%.4g %s%s%s", x, prefixes[p], base.c_str(),
+                  per_second ? "/s" : "");
+    return buf;
+  }
+  if (std::fabs(v) >= 1e4 && std::floor(v) == v) {
+    std::snprintf(buf, sizeof buf, "%.0f", v);
+    return buf;
+  }
+  std::snprintf(buf, sizeof buf, "%.4g", v);
+  return buf;
+}
+
+void print_table(const std::string& title, const std::map<std::string, MetricValue>& values,
+                 const std::vector<std::string>& order) {
+  std::printf("\n%s\n", title.c_str());
+  std::printf("  %-34s %-58s %16s  %s\n", "Metric Name", "Description", "Value", "Unit");
+  for (const std::string& name : order) {
+    auto it = values.find(name);
+    if (it == values.end()) continue;
+    const CatalogMetric* m = find_metric(name);
+    std::printf("  %-34s %-58s %16s  %s\n", name.c_str(),
+                m ? m->description.c_str() : "hardware metric",
+                format_value(it->second.value, it->second.unit).c_str(), it->second.unit.c_str());
+  }
+}
+
+void write_json(const std::string& path, const nlohmann::json& j) {
+  std::ofstream out(path);
+  if (!out) throw std::runtime_error("cannot write " + path);
+  out << j.dump(2) << "\n";
+  if (!out) throw std::runtime_error("error writing " + path);
+}
+
+nlohmann::json settings_json(const RenderSettings& s) {
+  return {{"width", s.width}, {"height", s.height}, {"spp", s.spp},
+          {"depth", s.max_depth}, {"seed", s.seed}};
+}
+
+void run_cpu(const ProfileOptions& o, const VariantInfo& info, Renderer& renderer,
+             nlohmann::json& doc) {
+  Image image;
+  CpuCounters c;
+  {
+    NvtxRange range(nvtx_names::kRender);
+    c = measure_cpu([&] { renderer.render(image); });
+  }
+  std::printf("%s on %s, %ux%u, %u spp, depth %u (CPU)\n", info.name.c_str(),
+              o.scene_file.c_str(), image.width, image.height, o.settings.spp,
+              o.settings.max_depth);
+  std::printf("  wall time        %.3f ms\n", c.wall_ms);
+  std::printf("  CPU time         %.3f ms (%.2f cores busy)\n", c.cpu_time_ms,
+              c.wall_ms > 0 ? c.cpu_time_ms / c.wall_ms : 0.0);
+  std::printf("  peak memory      %.1f MiB\n", c.peak_rss_bytes / (1024.0 * 1024.0));
+  if (c.hw_available) {
+    std::printf("  instructions     %llu\n", static_cast<unsigned long long>(c.instructions));
+    std::printf("  cycles           %llu (IPC %.2f)\n", static_cast<unsigned long long>(c.cycles),
+                c.cycles ? double(c.instructions) / double(c.cycles) : 0.0);
+    std::printf("  branch misses    %llu\n", static_cast<unsigned long long>(c.branch_misses));
+  } else {
+    std::printf("  hardware counters unavailable: %s\n", c.hw_reason.c_str());
+  }
+  doc["device"] = "cpu";
+  doc["cpu"] = to_json(c);
+}
+
+void run_gpu(const ProfileOptions& o, const VariantInfo& info, Renderer& renderer,
+             nlohmann::json& doc) {
+  const std::vector<std::string> metrics = expand_metric_list(o.metrics);
+  Image image;
+  {
+    // Warm-up: module load and first-touch costs stay out of the traced run.
+    renderer.render(image);
+  }
+  // Timed run under the Activity API only; the metrics pass below replays kernels, so its
+  // durations would mean nothing.
+  nlohmann::json timed = nlohmann::json::array();
+  std::string trace_reason;
+  {
+    ActivityTrace trace;
+    RenderStats stats = renderer.render(image);
+    doc["render_ms"] = stats.render_ms;
+    if (stats.kernel_ms >= 0) doc["kernel_ms"] = stats.kernel_ms;
+    if (trace.available()) {
+      for (const KernelRecord& k : trace.kernels())
+        timed.push_back({{"name", k.name}, {"range", k.range},
+                         {"duration_ms", (k.end_ns - k.start_ns) / 1e6}});
+      nlohmann::json copies = nlohmann::json::array();
+      for (const MemcpyRecord& m : trace.memcpys())
+        copies.push_back({{"kind", m.kind}, {"bytes", m.bytes}, {"range", m.range},
+                          {"duration_ms", (m.end_ns - m.start_ns) / 1e6}});
+      doc["memcpys"] = copies;
+    } else {
+      trace_reason = trace.reason();
+    }
+  }
+  doc["kernels_timed"] = timed;
+  if (!trace_reason.empty()) doc["trace_reason"] = trace_reason;
+
+  MetricsResult result;
+  {
+    NvtxRange range(nvtx_names::kMetricsPass);
+    Image scratch;
+    result = collect_gpu_metrics(metrics, [&] { renderer.render(scratch); });
+  }
+  doc["metrics"] = to_json(result);
+  if (result.status != "ok") {
+    if (!o.json_file.empty()) write_json(o.json_file, doc);
+    throw std::runtime_error("GPU metrics unavailable: " + result.reason);
+  }
+
+  std::printf("%s on %s, %ux%u, %u spp, depth %u: %zu kernel launches, %d passes, metrics "
+              "pass %.1f ms\n",
+              info.name.c_str(), o.scene_file.c_str(), image.width, image.height,
+              o.settings.spp, o.settings.max_depth, result.kernels.size(), result.passes,
+              result.collection_ms);
+  if (!result.reason.empty()) std::printf("note: %s\n", result.reason.c_str());
+  // One table per kernel (launches of the same kernel aggregated), then the whole frame.
+  std::vector<std::string> kernel_order;
+  std::map<std::string, std::vector<KernelMetrics>> by_name;
+  for (const KernelMetrics& k : result.kernels) {
+    if (!by_name.count(k.name)) kernel_order.push_back(k.name);
+    by_name[k.name].push_back(k);
+  }
+  std::map<std::string, double> timed_ms;
+  for (const auto& t : timed) timed_ms[t["name"].get<std::string>()] += t["duration_ms"].get<double>();
+  for (const std::string& name : kernel_order) {
+    const auto& launches = by_name[name];
+    std::string title = "kernel " + name + " (" + std::to_string(launches.size()) +
+                        (launches.size() == 1 ? " launch" : " launches");
+    if (timed_ms.count(name)) {
+      char buf[64];
+      std::snprintf(buf, sizeof buf, ", %.3f ms in the timed run", timed_ms[name]);
+      title += buf;
+    }
+    print_table(title + ")", aggregate_metric_values(launches), metrics);
+  }
+  if (kernel_order.size() > 1) print_table("all kernels of the frame", result.values, metrics);
+  if (!trace_reason.empty()) std::printf("\nkernel times unavailable: %s\n", trace_reason.c_str());
+}
+
+void run_profile(const ProfileOptions& o, bool metrics_given) {
+  if (o.list_metrics) {
+    list_metrics();
+    return;
+  }
+  if (o.scene_file.empty()) throw UsageError("--scene FILE is required (or --list-metrics)");
+  if (o.variant.empty()) throw UsageError("--variant NAME is required (see raylab info)");
+  const VariantInfo* info = Registry::instance().find(o.variant);
+  if (!info) {
+    try {
+      Registry::instance().get(o.variant);  // throws naming the known variants
+    } catch (const std::exception& e) {
+      throw UsageError(e.what());
+    }
+    throw UsageError("unknown variant " + o.variant);
+  }
+  const bool cuda = info->device == Device::Cuda;
+  if (!cuda && metrics_given)
+    throw std::runtime_error("variant " + o.variant +
+                             " runs on the CPU: GPU metrics do not apply (run without --metrics "
+                             "for its CPU counters)");
+  if (cuda) {
+    try {
+      expand_metric_list(o.metrics);
+    } catch (const std::invalid_argument& e) {
+      throw UsageError(e.what());
+    }
+  }
+  Scene scene;
+  try {
+    NvtxRange range(nvtx_names::kSceneBuild);
+    scene = load_scene_file(o.scene_file);
+  } catch (const SceneError& e) {
+    throw UsageError(e.what());
+  }
+  try {
+    check_supported(*info, scene, o.settings);
+  } catch (const UnsupportedScene& e) {
+    throw UsageError(e.what());
+  }
+  std::unique_ptr<Renderer> renderer = info->create();
+  {
+    NvtxRange range(point_range_name(o.variant, {{"spp", std::to_string(o.settings.spp)},
+                                                {"depth", std::to_string(o.settings.max_depth)},
+                                                {"seed", std::to_string(o.settings.seed)}}));
+    renderer->prepare(scene, o.settings);
+    nlohmann::json doc = {{"schema", "raylab-profile"},
+                          {"schema_version", 1},
+                          {"variant", o.variant},
+                          {"scene", o.scene_file},
+                          {"settings", settings_json(o.settings)}};
+    if (cuda) {
+      doc["device"] = "cuda";
+      run_gpu(o, *info, *renderer, doc);
+    } else {
+      run_cpu(o, *info, *renderer, doc);
+    }
+    if (!o.json_file.empty()) write_json(o.json_file, doc);
+  }
+  std::fflush(stdout);
+}
+
+const CommandRegistrar kProfile{50, [](CLI::App& app) {
+  auto* cmd = app.add_subcommand(
+      "profile",
+      "Profile one variant on one scene: the paper's GPU metrics per kernel (CUPTI), or CPU "
+      "time, memory and hardware counters for a CPU variant");
+  auto o = std::make_shared<ProfileOptions>();
+  cmd->add_option("--scene", o->scene_file, "Scene file (JSON)");
+  cmd->add_option("--variant", o->variant, "Variant name (see raylab info)");
+  cmd->add_option("--width", o->settings.width, "Image width (default: the scene camera's)");
+  cmd->add_option("--height", o->settings.height, "Image height (default: the scene camera's)");
+  cmd->add_option("--spp", o->settings.spp, "Samples per pixel")->capture_default_str();
+  cmd->add_option("--depth", o->settings.max_depth, "Maximum rays in a path")
+      ->capture_default_str();
+  cmd->add_option("--seed", o->settings.seed, "Random seed")->capture_default_str();
+  auto* metrics_opt =
+      cmd->add_option("--metrics", o->metrics,
+                      "paper | all | comma-separated catalog or hardware metric names")
+          ->capture_default_str();
+  cmd->add_option("--json", o->json_file, "Also write the results as JSON to FILE");
+  cmd->add_flag("--list-metrics", o->list_metrics, "Print the metric catalog and exit");
+  cmd->callback([o, metrics_opt] { run_profile(*o, metrics_opt->count() > 0); });
+}};
+
+}  // namespace
+}  // namespace raylab::cli
