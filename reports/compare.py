@@ -55,7 +55,9 @@ MIN_SAMPLES_FOR_U = 5
 POINTS_METRICS = (("gld_efficiency", "gld_efficiency_points"),
                   ("branch_efficiency", "branch_efficiency_points"),
                   ("achieved_occupancy", "achieved_occupancy_points"))
-LOCAL_TRAFFIC = ("local_load_transactions", "local_store_transactions")
+# Local memory traffic: sectors where measured, else bytes.
+LOCAL_TRAFFIC = (("local_load_transactions", "local_store_transactions"),
+                 ("local_load_bytes", "local_store_bytes"))
 
 
 class InputError(ValueError):
@@ -242,7 +244,11 @@ def compare_metrics(point: str, b: Record, c: Record,
                                 units.count(vc), f"{vc - vb:+,.0f}",
                                 f"<= {units.count(limit)} or not rising",
                                 "REGRESSION" if regression else "ok", regression))
-    names = [n for n in LOCAL_TRAFFIC if n in mb and n in mc]
+    names = []
+    for pair in LOCAL_TRAFFIC:
+        names = [n for n in pair if n in mb and n in mc]
+        if names:
+            break
     if names:
         vb = sum(mb[n]["value"] for n in names)
         vc = sum(mc[n]["value"] for n in names)

@@ -28,32 +28,41 @@ SWEEP_AXES = ("spheres", "depth", "spp")
 AXIS_LABEL = {"spheres": "Spheres", "depth": "Max depth", "spp": "Samples per pixel"}
 
 # The paper's metric names (nvprof) and what they mean; other names print their source metric.
+# The metric catalog's descriptions (profiling/metric_catalog.cpp), the paper's Table 1 first and
+# in its order; names not listed here are described by their source metric.
 METRIC_DESCRIPTIONS = {
     "shared_efficiency": "Shared memory usage efficiency",
     "shared_load_throughput": "Shared memory load throughput",
-    "shared_store_throughput": "Shared memory store throughput",
     "gld_efficiency": "Global memory load efficiency",
     "gld_throughput": "Global memory load throughput",
+    "flop_count_dp": "Double-precision floating-point operations (add, mul, 2 x fma)",
+    "branch_efficiency": "Ratio of uniform branches to all branches",
+    "divergent_branch": "Branch targets where the threads of a warp diverged",
     "gst_efficiency": "Global memory store efficiency",
     "gst_throughput": "Global memory store throughput",
-    "branch_efficiency": "Branch efficiency (uniform branch targets)",
-    "divergent_branch": "Divergent branch targets",
-    "warp_execution_efficiency": "Active threads per executed warp instruction",
-    "achieved_occupancy": "Achieved occupancy (active warps of peak)",
-    "sm_efficiency": "SM sub-partition active cycles of elapsed",
-    "ipc": "Warp instructions per active cycle (per SM sub-partition)",
-    "inst_executed": "Warp instructions executed",
-    "flop_count_dp": "Double-precision floating-point operations",
-    "flop_count_sp": "Single-precision floating-point operations",
-    "dram_read_throughput": "DRAM read throughput",
-    "l2_tex_hit_rate": "L2 cache hit rate",
-    "local_load_transactions": "Local memory load sectors",
-    "local_store_transactions": "Local memory store sectors",
+    "shared_store_throughput": "Shared memory store throughput",
+    "shared_load_wavefront_throughput": "Shared memory load wavefronts per second",
+    "shared_store_wavefront_throughput": "Shared memory store wavefronts per second",
     "shared_ld_bank_conflict": "Shared memory load bank conflicts",
     "shared_st_bank_conflict": "Shared memory store bank conflicts",
-    "kernel_time": "Kernel duration",
-    "cpu_time_ms": "CPU time (user + system)",
-    "peak_rss_bytes": "Peak resident set size",
+    "flop_count_sp": "Single-precision floating-point operations (add, mul, 2 x fma)",
+    "achieved_occupancy": "Active warps per active cycle over the maximum warps per SM",
+    "warp_execution_efficiency": "Average active threads per warp instruction over the warp size",
+    "ipc": "Warp instructions executed per active cycle, per SM",
+    "inst_executed": "Warp instructions executed",
+    "sm_efficiency": "Cycles with at least one warp active, per SM sub-partition",
+    "dram_read_throughput": "Device memory read throughput",
+    "l2_tex_hit_rate": "L2 hit rate over all sector lookups",
+    "l2_tex_read_hit_rate": "L2 hit rate for reads",
+    "local_load_transactions": "Local memory load sectors (register spills)",
+    "local_store_transactions": "Local memory store sectors (register spills)",
+    "local_load_bytes": "Local memory bytes loaded",
+    "local_store_bytes": "Local memory bytes stored",
+    "gpu_time_duration": "Kernel duration during the metrics pass",
+    # CPU counters (metrics.cpu of CPU variants)
+    "wall_ms": "Wall time of the counter pass",
+    "cpu_time_ms": "CPU time (user + system) of the counter pass",
+    "peak_rss_bytes": "Peak resident set size of the process",
     "instructions": "CPU instructions retired",
     "cycles": "CPU cycles",
     "branch_misses": "CPU branch mispredictions",
@@ -246,6 +255,11 @@ def table1(results: Results, group: list[Record], key: str) -> Table | None:
         rows.append(row)
         data.append(d)
     notes = []
+    for r in with_metrics:
+        cpu = (r.raw.get("metrics") or {}).get("cpu")
+        if isinstance(cpu, dict) and cpu.get("hw_counters_reason"):
+            notes.append(f"{r.variant}: hardware counters unavailable "
+                         f"({cpu['hw_counters_reason']})")
     others = [r for r in group if r.ok and not r.metrics()]
     for r in others:
         m = r.raw.get("metrics") or {}

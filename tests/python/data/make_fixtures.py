@@ -99,10 +99,11 @@ def gpu_metrics(values):
         "local_load_transactions": ["l1tex__t_sectors_pipe_lsu_mem_local_op_ld.sum"],
         "local_store_transactions": ["l1tex__t_sectors_pipe_lsu_mem_local_op_st.sum"],
     }
-    unit = {"shared_efficiency": "%", "shared_load_throughput": "B/s", "gld_efficiency": "%",
-            "gld_throughput": "B/s", "branch_efficiency": "%", "achieved_occupancy": "%",
-            "flop_count_dp": "", "local_load_transactions": "sector",
-            "local_store_transactions": "sector"}
+    # Units as profiling/metric_catalog.cpp writes them.
+    unit = {"shared_efficiency": "%", "shared_load_throughput": "bytes/s",
+            "gld_efficiency": "%", "gld_throughput": "bytes/s", "branch_efficiency": "%",
+            "achieved_occupancy": "%", "flop_count_dp": "count",
+            "local_load_transactions": "sectors", "local_store_transactions": "sectors"}
     vals = {k: {"value": v, "unit": unit[k], "source": src[k]} for k, v in values.items()}
     return {"status": "ok", "passes": 5,
             "kernels": [{"name": "render", "launch": 0, "values": vals}], "values": vals}
@@ -139,9 +140,11 @@ def table2_fixture():
         m = gpu_metrics(metrics[variant]) if variant in metrics else None
         records.append(record(p, ms, device=dev, metrics=m))
     # CPU counters as the runner records them for CPU variants.
-    records[0]["metrics"] = {"status": "ok", "values": {}, "cpu": {
-        "cpu_time_ms": 273100.0, "peak_rss_bytes": 48234496, "instructions": "unavailable",
-        "cycles": "unavailable", "branch_misses": "unavailable"}}
+    records[0]["metrics"] = {"status": "unavailable",
+                             "reason": "CPU variant: the GPU metrics do not apply", "cpu": {
+        "wall_ms": 273400.0, "cpu_time_ms": 273100.0, "peak_rss_bytes": 48234496,
+        "instructions": "unavailable", "cycles": "unavailable", "branch_misses": "unavailable",
+        "hw_counters_reason": "perf_event_open: permission denied (perf_event_paranoid 3)"}}
     return {"schema": "raylab-results", "schema_version": 1,
             "experiment": {"name": "paper-table2", "spec_path": "experiments/specs/paper-table2.json",
                            "spec_sha256": "0" * 64, "spec": {}},
