@@ -67,22 +67,24 @@ void print_text(const nlohmann::json& j) {
               h["cpu_model"].get<std::string>().c_str(), h["logical_cores"].get<int>());
 }
 
-const CommandRegistrar kInfo{0, [](CLI::App& app) {
-  auto* cmd = app.add_subcommand(
-      "info", "Print the version, build features, registered variants and visible CUDA devices");
-  auto as_json = std::make_shared<bool>(false);
-  cmd->add_flag("--json", *as_json, "Print the same as JSON");
-  cmd->callback([as_json] {
-    nlohmann::json j = {{"build", build_info_json()},
-                        {"variants", variants_json()},
-                        {"gpus", gpu_info_json()},
-                        {"host", host_info_json()}};
-    if (*as_json)
-      std::cout << j.dump(2) << "\n";
-    else
-      print_text(j);
-  });
-}};
+const CommandRegistrar kInfo{
+    0, [](CLI::App& app) {
+      auto* cmd = app.add_subcommand(
+          "info",
+          "Print the version, build features, registered variants and visible CUDA devices");
+      auto as_json = std::make_shared<bool>(false);
+      cmd->add_flag("--json", *as_json, "Print the same as JSON");
+      cmd->callback([as_json] {
+        nlohmann::json j = {{"build", build_info_json()},
+                            {"variants", variants_json()},
+                            {"gpus", gpu_info_json()},
+                            {"host", host_info_json()}};
+        if (*as_json)
+          std::cout << j.dump(2) << "\n";
+        else
+          print_text(j);
+      });
+    }};
 
 }  // namespace
 }  // namespace raylab::cli

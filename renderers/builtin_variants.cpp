@@ -3,8 +3,16 @@
 
 namespace raylab {
 
+void register_cpu_variants(Registry& registry);
+#ifdef RAYLAB_HAVE_CUDA
+void register_cuda_variants(Registry& registry);
+#endif
+
 void register_builtin_variants(Registry& registry) {
-  (void)registry;
+  register_cpu_variants(registry);
+#ifdef RAYLAB_HAVE_CUDA
+  register_cuda_variants(registry);
+#endif
 }
 
 }  // namespace raylab

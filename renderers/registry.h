@@ -40,5 +40,4 @@ class Registry {
 // Throws UnsupportedScene saying which feature or depth the variant lacks.
 void check_supported(const VariantInfo& info, const Scene& scene, const RenderSettings& settings);
 
-
 }  // namespace raylab

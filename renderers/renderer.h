@@ -2,6 +2,7 @@
 #pragma once
 
 #include <cstdint>
+#include <functional>
 #include <memory>
 #include <stdexcept>
 #include <string>
@@ -12,12 +13,14 @@
 namespace raylab {
 
 struct RenderSettings {
-  uint32_t width = 0;   // 0: the scene camera's resolution
+  uint32_t width = 0;  // 0: the scene camera's resolution
   uint32_t height = 0;
   uint32_t spp = 1;        // samples per pixel; 1 = one ray through the pixel centre
   uint32_t max_depth = 5;  // rays in a path: 1 = camera rays only, no reflection/refraction
   uint64_t seed = 1;
   int threads = 0;  // CPU variants: 0 = OMP_NUM_THREADS or all cores
+  // Called now and then with the fraction done, from the rendering thread (CPU variants).
+  std::function<void(double)> progress;
 };
 
 struct RenderStats {

@@ -23,3 +23,10 @@ if(RAYLAB_HAVE_CUDA)
 endif()
 
 # Python tests (reports, CLI end to end) run through pytest from scripts/test.sh.
+
+if(RAYLAB_HAVE_CUDA)
+  # cuda-fixed and later variants: no fp64 in the compiler's output; cuda-baseline: its leaks.
+  add_test(NAME cuda_fp64_check
+           COMMAND ${PROJECT_SOURCE_DIR}/scripts/check-no-fp64.sh ${CMAKE_CUDA_COMPILER})
+  set_tests_properties(cuda_fp64_check PROPERTIES LABELS unit)
+endif()

@@ -13,7 +13,7 @@ struct ImageError {
   double relative_mse = 0;  // mean((a - b)^2 / (b^2 + 1e-2)), the usual rendering metric
   double max_abs = 0;       // largest |a - b| over channels
   double mean_abs = 0;
-  uint64_t nan_or_inf = 0;       // pixels of `test` with a NaN or Inf channel
+  uint64_t nan_or_inf = 0;        // pixels of `test` with a NaN or Inf channel
   uint64_t differing_pixels = 0;  // pixels with any channel differing by more than `threshold`
   double differing_fraction = 0;
 };

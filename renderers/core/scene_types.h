@@ -57,6 +57,9 @@ struct Camera {
   Vec3f up{0, 1, 0};
   Vec3f right{1, 0, 0};
   float vfov_degrees = 30.0f;
+  // tan(vfov / 2), filled in by Scene::view(): computed once on the host, so no kernel calls
+  // tanf (whose slow path for huge arguments uses double instructions).
+  float tan_half_fov = 0.0f;
   uint32_t width = 1280;
   uint32_t height = 720;
 };

@@ -18,8 +18,7 @@ class CudaError : public std::runtime_error {
   cudaError_t code_;
 };
 
-[[noreturn]] void throw_cuda_error(cudaError_t code, const char* call, const char* file,
-                                   int line);
+[[noreturn]] void throw_cuda_error(cudaError_t code, const char* call, const char* file, int line);
 
 inline void check_cuda(cudaError_t code, const char* call, const char* file, int line) {
   if (code != cudaSuccess) throw_cuda_error(code, call, file, line);

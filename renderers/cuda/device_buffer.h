@@ -19,8 +19,8 @@ class DeviceBuffer {
   ~DeviceBuffer() { release(); }
   DeviceBuffer(const DeviceBuffer&) = delete;
   DeviceBuffer& operator=(const DeviceBuffer&) = delete;
-  DeviceBuffer(DeviceBuffer&& o) noexcept : ptr_(std::exchange(o.ptr_, nullptr)),
-                                            count_(std::exchange(o.count_, 0)) {}
+  DeviceBuffer(DeviceBuffer&& o) noexcept
+      : ptr_(std::exchange(o.ptr_, nullptr)), count_(std::exchange(o.count_, 0)) {}
   DeviceBuffer& operator=(DeviceBuffer&& o) noexcept {
     if (this != &o) {
       release();
@@ -39,12 +39,11 @@ class DeviceBuffer {
   void upload(const std::vector<T>& host) {
     allocate(host.size());
     if (!host.empty())
-      RAYLAB_CUDA_CHECK(cudaMemcpy(ptr_, host.data(), host.size() * sizeof(T),
-                                   cudaMemcpyHostToDevice));
+      RAYLAB_CUDA_CHECK(
+          cudaMemcpy(ptr_, host.data(), host.size() * sizeof(T), cudaMemcpyHostToDevice));
   }
   void download(T* host, size_t count) const {
-    if (count)
-      RAYLAB_CUDA_CHECK(cudaMemcpy(host, ptr_, count * sizeof(T), cudaMemcpyDeviceToHost));
+    if (count) RAYLAB_CUDA_CHECK(cudaMemcpy(host, ptr_, count * sizeof(T), cudaMemcpyDeviceToHost));
   }
   void release() {
     if (ptr_) cudaFree(ptr_);

@@ -49,10 +49,18 @@ uint32_t Scene::features() const {
     if (used[i]) note_material(i);
   for (const Light& l : lights) {
     switch (l.kind) {
-      case LightKind::Point: f |= kFeaturePointLight; break;
-      case LightKind::Directional: f |= kFeatureDirectionalLight; break;
-      case LightKind::Spot: f |= kFeatureSpotLight; break;
-      case LightKind::Area: f |= kFeatureAreaLight; break;
+      case LightKind::Point:
+        f |= kFeaturePointLight;
+        break;
+      case LightKind::Directional:
+        f |= kFeatureDirectionalLight;
+        break;
+      case LightKind::Spot:
+        f |= kFeatureSpotLight;
+        break;
+      case LightKind::Area:
+        f |= kFeatureAreaLight;
+        break;
     }
   }
   return f;
@@ -75,16 +83,21 @@ SceneView Scene::view() const {
   v.ambient = ambient;
   v.background = background;
   v.camera = camera;
+  v.camera.tan_half_fov = float(std::tan(double(camera.vfov_degrees) * std::numbers::pi / 360.0));
   v.features = features();
   return v;
 }
 
 std::string describe_features(uint32_t f) {
   static const std::pair<uint32_t, const char*> kNames[] = {
-      {kFeatureSpheres, "spheres"},          {kFeatureTriangles, "triangles"},
-      {kFeatureReflection, "reflection"},    {kFeatureRefraction, "refraction"},
-      {kFeatureGlossy, "glossy"},            {kFeaturePointLight, "point-light"},
-      {kFeatureDirectionalLight, "directional-light"}, {kFeatureSpotLight, "spot-light"},
+      {kFeatureSpheres, "spheres"},
+      {kFeatureTriangles, "triangles"},
+      {kFeatureReflection, "reflection"},
+      {kFeatureRefraction, "refraction"},
+      {kFeatureGlossy, "glossy"},
+      {kFeaturePointLight, "point-light"},
+      {kFeatureDirectionalLight, "directional-light"},
+      {kFeatureSpotLight, "spot-light"},
       {kFeatureAreaLight, "area-light"}};
   std::string out;
   for (auto [bit, name] : kNames) {
@@ -95,8 +108,8 @@ std::string describe_features(uint32_t f) {
   return out.empty() ? "none" : out;
 }
 
-Camera camera_from_euler(Vec3f position, float pitch_degrees, float yaw_degrees,
-                         float vfov_degrees, uint32_t width, uint32_t height) {
+Camera camera_from_euler(Vec3f position, float pitch_degrees, float yaw_degrees, float vfov_degrees,
+                         uint32_t width, uint32_t height) {
   const double pitch = pitch_degrees * std::numbers::pi / 180.0;
   const double yaw = yaw_degrees * std::numbers::pi / 180.0;
   // y' = y cos a - z sin a, z' = y sin a + z cos a, applied to (0,0,1) and (0,1,0).

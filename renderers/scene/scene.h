@@ -44,8 +44,8 @@ std::string describe_features(uint32_t features);
 
 // Builds an orthonormal camera basis. Euler angles in degrees, applied as the paper does:
 // rotate the view direction (0,0,1) about x by pitch (positive looks down), then about y by yaw.
-Camera camera_from_euler(Vec3f position, float pitch_degrees, float yaw_degrees,
-                         float vfov_degrees, uint32_t width, uint32_t height);
+Camera camera_from_euler(Vec3f position, float pitch_degrees, float yaw_degrees, float vfov_degrees,
+                         uint32_t width, uint32_t height);
 // Throws std::invalid_argument when target == position or up is parallel to the view.
 Camera camera_look_at(Vec3f position, Vec3f target, Vec3f up, float vfov_degrees, uint32_t width,
                       uint32_t height);

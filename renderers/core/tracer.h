@@ -1,0 +1,226 @@
+// The shading model (docs/model.md): a Whitted-style tracer with Blinn-Phong local shading,
+// shadow rays, stratified area lights, reflection and refraction up to a maximum depth, and
+// glossy perturbation of both. One source for every variant: P picks the arithmetic
+// (precision.h), Accel the intersection structure (BruteForce, or a BVH).
+//
+// The ray tree: node 1 is the camera ray, node 2n the reflection of n and 2n+1 its refraction.
+// The node number keys the random numbers, so the recursive tracer (trace) and the iterative
+// ones (shade_node + combine) draw the same numbers and give the same image.
+#pragma once
+
+#include "camera.h"
+#include "intersect.h"
+#include "rng.h"
+
+namespace raylab {
+
+// What one node of the ray tree contributes, and the rays it spawns.
+template <typename T>
+struct NodeShading {
+  bool hit = false;
+  Vec3<T> local{};   // background colour on a miss
+  T kr = 0, kt = 0;  // weights of the reflected and refracted child
+  Ray<T> reflected{}, refracted{};
+};
+
+template <typename T>
+RAYLAB_HD RAYLAB_INLINE Vec3<T> combine(const NodeShading<T>& n, const Vec3<T>& reflected,
+                                        const Vec3<T>& refracted) {
+  // Transparency takes its share from the local colour (the paper dropped local shading on
+  // transparent materials altogether); reflection adds on top, as the paper's mirrors do.
+  Vec3<T> c = n.local * (T(1) - n.kt);
+  if (n.kr > T(0)) c += reflected * n.kr;
+  if (n.kt > T(0)) c += refracted * n.kt;
+  return c;
+}
+
+template <typename P, typename Accel = BruteForce>
+struct Tracer {
+  using T = typename P::Real;
+  using Lit = typename P::Lit;
+
+  const SceneView& scene;
+  RngKey key;
+  uint32_t max_depth;
+  uint64_t rays = 0;  // every ray this tracer shot: camera, secondary and shadow
+
+  RAYLAB_HD Tracer(const SceneView& s, RngKey k, uint32_t depth)
+      : scene(s), key(k), max_depth(depth) {}
+
+  // Recursive form: the paper's CPU and CUDA baselines.
+  RAYLAB_HD Vec3<T> trace(const Ray<T>& ray, uint32_t depth, uint32_t node) {
+    NodeShading<T> n = shade_node(ray, depth, node);
+    if (!n.hit) return n.local;
+    Vec3<T> reflected{}, refracted{};
+    if (n.kr > T(0)) reflected = trace(n.reflected, depth + 1, 2 * node);
+    if (n.kt > T(0)) refracted = trace(n.refracted, depth + 1, 2 * node + 1);
+    return combine(n, reflected, refracted);
+  }
+
+  // One node: closest hit, local shading, and the child rays (weights zero past max_depth).
+  RAYLAB_HD NodeShading<T> shade_node(const Ray<T>& ray, uint32_t depth, uint32_t node) {
+    NodeShading<T> out;
+    ++rays;
+    const Hit<T> hit = Accel::template closest<P>(scene, ray, T(3.0e38f));
+    if (!hit.found()) {
+      out.local = Vec3<T>(scene.background);
+      return out;
+    }
+    out.hit = true;
+
+    const Vec3<T> p = ray.origin + ray.dir * hit.t;
+    Vec3<T> normal;
+    uint32_t material;
+    const bool is_sphere = hit.prim < scene.sphere_count;
+    if (is_sphere) {
+      const Vec4f s = scene.spheres[hit.prim];
+      normal = (p - Vec3<T>(T(s.x), T(s.y), T(s.z))) * (T(1) / T(s.w));
+      material = scene.sphere_material[hit.prim];
+    } else {
+      const uint32_t i = hit.prim - scene.sphere_count;
+      const Vec3u tri = scene.triangles[i];
+      const Vec3<T> a(scene.vertices[tri.x]), b(scene.vertices[tri.y]), c(scene.vertices[tri.z]);
+      normal = normalize(cross(b - a, c - a));
+      material = scene.triangle_material[i];
+    }
+    normal = normalize(normal);
+    // Shade the side the ray arrived on. `front` is false inside a sphere or behind a triangle.
+    const bool front = dot(normal, ray.dir) < T(0);
+    const Vec3<T> n = front ? normal : -normal;
+    const Material& m = scene.materials[material];
+
+    out.local = local_shading(p, n, ray.dir, hit.prim, is_sphere && !front, m, node);
+
+    if (depth >= max_depth) return out;
+    const Vec3<T> mirror = ray.dir - n * (T(2) * dot(ray.dir, n));
+    if (m.reflectivity > 0) {
+      out.kr = T(m.reflectivity);
+      Vec3<T> dir = mirror;
+      if (m.glossiness > 0)
+        dir = perturb(mirror, n, T(m.glossiness), node, Purpose::GlossyReflection, true);
+      // A reflected ray stays on the arrival side: inside a sphere it reflects back inside.
+      out.reflected = spawn(p, dir, hit.prim, is_sphere && !front);
+    }
+    if (m.transparency > 0) {
+      out.kt = T(m.transparency);
+      // Entering: eta = 1/ior; leaving: eta = ior (the paper's 1.1 is the default ior).
+      const T eta = front ? T(1) / T(m.ior) : T(m.ior);
+      const T cos_i = -dot(ray.dir, n);
+      const T k = T(1) - eta * eta * (T(1) - cos_i * cos_i);
+      if (k < T(0)) {
+        // Total internal reflection: all of it reflects (the paper took sqrt(k < 0): NaN).
+        out.refracted = spawn(p, mirror, hit.prim, is_sphere && !front);
+      } else {
+        Vec3<T> dir = normalize(ray.dir * eta + n * (eta * cos_i - math_sqrt(k)));
+        if (m.glossy_transparency > 0)
+          dir = perturb(dir, n, T(m.glossy_transparency), node, Purpose::GlossyRefraction, false);
+        // The refracted ray crosses the surface: entering a sphere it is inside, leaving it
+        // is outside.
+        out.refracted = spawn(p, dir, hit.prim, is_sphere && front);
+      }
+    }
+    return out;
+  }
+
+  RAYLAB_HD static Ray<T> spawn(const Vec3<T>& p, const Vec3<T>& dir, uint32_t prim, bool inside) {
+    Ray<T> r;
+    r.origin = p;
+    r.dir = dir;
+    r.origin_prim = prim;
+    r.origin_inside = inside;
+    return r;
+  }
+
+  // dir + amount * (2u - 1), u uniform in the unit cube (centred: the paper's (0,1] leaned
+  // every glossy ray towards +x+y+z). A perturbation that would cross to the wrong side of the
+  // surface is not taken.
+  RAYLAB_HD Vec3<T> perturb(const Vec3<T>& dir, const Vec3<T>& n, T amount, uint32_t node,
+                            Purpose purpose, bool same_side) const {
+    const Random4 r = draw(key, node, purpose);
+    const Vec3<T> u(T(to_unit_float(r.v[0])), T(to_unit_float(r.v[1])), T(to_unit_float(r.v[2])));
+    const Vec3<T> d = normalize(dir + (u * T(2) - Vec3<T>(T(1))) * amount);
+    const bool above = dot(d, n) > T(0);
+    return above == same_side ? d : dir;
+  }
+
+  // Ambient plus, per light sample that sees the point, Blinn-Phong diffuse and specular.
+  // The view vector is the incoming ray's (the paper used the camera's for every bounce).
+  RAYLAB_HD Vec3<T> local_shading(const Vec3<T>& p, const Vec3<T>& n, const Vec3<T>& in_dir,
+                                  uint32_t prim, bool inside, const Material& m, uint32_t node) {
+    const Vec3<T> diffuse(m.diffuse), specular(m.specular);
+    Vec3<T> c = diffuse * Vec3<T>(scene.ambient) * T(m.ka);
+    const Vec3<T> view = -in_dir;
+    for (uint32_t li = 0; li < scene.light_count; ++li) {
+      const Light& light = scene.lights[li];
+      const uint32_t n_side = light.kind == LightKind::Area ? light.samples : 1;
+      const T sample_weight = T(1) / T(n_side * n_side);
+      for (uint32_t sy = 0; sy < n_side; ++sy) {
+        for (uint32_t sx = 0; sx < n_side; ++sx) {
+          Vec3<T> to_light;
+          T dist = T(3.0e38f);
+          Vec3<T> radiance = Vec3<T>(light.color) * T(light.intensity);
+          if (light.kind == LightKind::Directional) {
+            to_light = -Vec3<T>(light.direction);
+          } else {
+            Vec3<T> target(light.position);
+            if (light.kind == LightKind::Area) {
+              // Stratified: one jittered sample in each of the n x n cells (the paper stepped
+              // y by the x index and divided the blocked count by n instead of n*n).
+              const Random4 r =
+                  draw(key, node, Purpose::AreaLightSample, (li << 12) | (sy * n_side + sx));
+              const T u = (T(sx) + T(to_unit_float(r.v[0]))) / T(n_side) - T(0.5);
+              const T v = (T(sy) + T(to_unit_float(r.v[1]))) / T(n_side) - T(0.5);
+              target = target + Vec3<T>(light.u_axis) * u + Vec3<T>(light.v_axis) * v;
+              radiance = radiance * sample_weight;
+            }
+            const Vec3<T> d = target - p;
+            dist = length(d);
+            to_light = d * (T(1) / dist);
+            if (light.kind != LightKind::Area) radiance = radiance * (T(1) / (dist * dist));
+            if (light.kind == LightKind::Spot) {
+              const T cos_a = -dot(to_light, Vec3<T>(light.direction));
+              const T lo = T(light.cos_outer), hi = T(light.cos_inner);
+              T s = hi > lo ? (cos_a - lo) / (hi - lo) : (cos_a >= hi ? T(1) : T(0));
+              s = s < T(0) ? T(0) : (s > T(1) ? T(1) : s);
+              radiance = radiance * (s * s * (T(3) - T(2) * s));
+            }
+          }
+          const T n_dot_l = dot(n, to_light);
+          if (n_dot_l <= T(0)) continue;
+          // Shadow rays stop at the light: occluders behind it cast no shadow (the paper
+          // tested every object at any distance).
+          ++rays;
+          if (Accel::template occluded<P>(scene, spawn(p, to_light, prim, inside), dist)) continue;
+          Vec3<T> contribution = diffuse * (T(m.kd) * n_dot_l);
+          if (m.ks > 0) {
+            const Vec3<T> h = normalize(to_light + view);
+            const T n_dot_h = dot(n, h);
+            if (n_dot_h > T(0))
+              contribution += specular * T(T(m.ks) * math_pow(Lit(n_dot_h), Lit(m.shininess)));
+          }
+          c += contribution * radiance;
+        }
+      }
+    }
+    return c;
+  }
+};
+
+// One pixel: the mean of its samples. The same function for every variant that renders a
+// pixel per thread.
+template <typename P, typename Accel = BruteForce>
+RAYLAB_HD Vec3<typename P::Real> render_pixel(const SceneView& scene, uint32_t width,
+                                              uint32_t height, uint32_t x, uint32_t y, uint32_t spp,
+                                              uint32_t max_depth, uint64_t seed, uint64_t* rays) {
+  using T = typename P::Real;
+  Vec3<T> sum{};
+  for (uint32_t s = 0; s < spp; ++s) {
+    const RngKey key{seed, y * width + x, s};
+    Tracer<P, Accel> tracer(scene, key, max_depth);
+    sum += tracer.trace(camera_ray<P>(scene.camera, width, height, x, y, spp, key), 1, 1);
+    *rays += tracer.rays;
+  }
+  return sum * (T(1) / T(spp));
+}
+
+}  // namespace raylab

@@ -1,0 +1,79 @@
+// The CPU variants: one pixel loop over the shared tracer, single-threaded or OpenMP, in the
+// arithmetic the variant names. A variant file only picks the template arguments.
+#pragma once
+
+#include <omp.h>
+
+#include <atomic>
+#include <chrono>
+
+#include "profiling/nvtx.h"
+#include "renderers/core/tracer.h"
+#include "renderers/renderer.h"
+
+namespace raylab {
+
+enum class CpuThreading { Single, OpenMP };
+
+template <typename P, CpuThreading Threading, typename Accel = BruteForce>
+class CpuRenderer final : public Renderer {
+ public:
+  explicit CpuRenderer(const char* name) : name_(name) {}
+
+  void prepare(const Scene& scene, const RenderSettings& settings) override {
+    NvtxRange range(std::string(name_) + " prepare");
+    scene_ = &scene;
+    view_ = scene.view();
+    settings_ = settings;
+    width_ = settings.width ? settings.width : scene.camera.width;
+    height_ = settings.height ? settings.height : scene.camera.height;
+  }
+
+  RenderStats render(Image& image) override {
+    NvtxRange range(std::string(name_) + " render");
+    image.resize(width_, height_);
+    const auto start = std::chrono::steady_clock::now();
+    const uint64_t pixel_count = uint64_t(width_) * height_;
+    uint64_t rays = 0;
+    std::atomic<uint64_t> done{0};
+    const auto report = [&](uint64_t finished) {
+      if (settings_.progress && finished % 4096 == 0)
+        settings_.progress(double(finished) / pixel_count);
+    };
+    if constexpr (Threading == CpuThreading::OpenMP) {
+      const int threads = settings_.threads > 0 ? settings_.threads : omp_get_max_threads();
+#pragma omp parallel for schedule(dynamic, 64) reduction(+ : rays) num_threads(threads)
+      for (int64_t index = 0; index < int64_t(pixel_count); ++index) {
+        shade(image, uint64_t(index), &rays);
+        const uint64_t finished = done.fetch_add(1, std::memory_order_relaxed) + 1;
+        if (omp_get_thread_num() == 0) report(finished);
+      }
+    } else {
+      for (uint64_t index = 0; index < pixel_count; ++index) {
+        shade(image, index, &rays);
+        report(index + 1);
+      }
+    }
+    RenderStats stats;
+    stats.render_ms =
+        std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count();
+    stats.rays = rays;
+    return stats;
+  }
+
+ private:
+  void shade(Image& image, uint64_t index, uint64_t* rays) const {
+    const uint32_t x = uint32_t(index % width_), y = uint32_t(index / width_);
+    const auto c = render_pixel<P, Accel>(view_, width_, height_, x, y, settings_.spp,
+                                          settings_.max_depth, settings_.seed, rays);
+    image.pixels[index] = Vec3f(float(c.x), float(c.y), float(c.z));
+  }
+
+  const char* name_;
+  const Scene* scene_ = nullptr;
+  SceneView view_;
+  RenderSettings settings_;
+  uint32_t width_ = 0, height_ = 0;
+};
+
+}  // namespace raylab

@@ -1,0 +1,46 @@
+// What every CUDA variant shares: scene upload, framebuffer, ray counter, CUDA-event timing of
+// the render kernels, download. A variant supplies only launch().
+#pragma once
+
+#include <string>
+
+#include "renderers/cuda/device_scene.h"
+#include "renderers/renderer.h"
+
+namespace raylab {
+
+// One output pixel as the kernels write it.
+struct DevicePixel {
+  float r, g, b;
+};
+
+class CudaRenderer : public Renderer {
+ public:
+  explicit CudaRenderer(std::string name) : name_(std::move(name)) {}
+  ~CudaRenderer() override;
+
+  void prepare(const Scene& scene, const RenderSettings& settings) override;
+  RenderStats render(Image& image) override;
+
+ protected:
+  // Launch the render kernel(s) on the default stream; checked by the caller.
+  virtual void launch() = 0;
+  // Called at the end of prepare(), once the scene is on the device.
+  virtual void prepare_variant() {}
+
+  const std::string name_;
+  DeviceScene scene_;
+  const Scene* host_scene_ = nullptr;
+  RenderSettings settings_;
+  uint32_t width_ = 0, height_ = 0;
+  DeviceBuffer<DevicePixel> framebuffer_;
+  DeviceBuffer<unsigned long long> ray_counter_;
+
+ private:
+  cudaEvent_t start_ = nullptr, stop_ = nullptr;
+};
+
+// Fails with the reason when no device is usable, before any allocation.
+void require_cuda_device(const std::string& variant);
+
+}  // namespace raylab
