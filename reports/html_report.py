@@ -167,6 +167,48 @@ def _header_rows(results: Results) -> list[tuple[str, str]]:
     return rows
 
 
+def _file_name_from_id(text: str) -> str:
+    """experiments/references.cpp's file_name_from_id: '=' -> '-', ';' -> '_'."""
+    out = []
+    for ch in text:
+        if ch == "=":
+            out.append("-")
+        elif ch == ";":
+            out.append("_")
+        else:
+            out.append(ch if ch.isascii() and (ch.isalnum() or ch in "-_.") else "_")
+    return "".join(out)
+
+
+def cached_reference(results: Results, rec: Record) -> str | None:
+    """The same-seed reference image the runner cached for `rec`'s point, if it is there.
+
+    `raylab run` keeps its reference renders in RESULTS.refs/ (experiments/references.cpp),
+    named from the reference variant, the scene key and the render settings.
+    """
+    stem = results.path[:-5] if results.path.endswith(".json") else \
+        results.path[:-11] if results.path.endswith(".json.jsonl") else results.path
+    folder = stem + ".refs"
+    if not os.path.isdir(folder):
+        return None
+    spec = (results.header.get("experiment") or {}).get("spec") or {}
+    refs = spec.get("references") if isinstance(spec, dict) else None
+    variant = refs.get("variant", REFERENCE_VARIANT) if isinstance(refs, dict) else \
+        REFERENCE_VARIANT
+    p = rec.params
+    settings = "".join(f";{k}={p[k]}" for k in ("width", "height", "spp", "depth", "seed")
+                       if k in p)
+    scene_keys = [f"scene={p.get('scene')}"]
+    if "spheres" in p:
+        scene_keys.insert(0, f"scene={p.get('scene')};spheres={p['spheres']}")
+    for scene_key in scene_keys:
+        path = os.path.join(folder, _file_name_from_id(f"ref-{variant};{scene_key}{settings}")
+                            + ".pfm")
+        if os.path.isfile(path):
+            return path
+    return None
+
+
 def _images_section(results: Results) -> str:
     e = html.escape
     with_images = [r for r in results.records if r.ok and r.raw.get("image")]
@@ -193,6 +235,15 @@ def _images_section(results: Results) -> str:
         point = tables.describe_point(group[0].params)
         ref = refs.get(group[0].point_key())
         ref_img = load(ref) if ref else None
+        ref_label = REFERENCE_VARIANT
+        if ref is None:
+            cached = cached_reference(results, group[0])
+            if cached:
+                ref, ref_label = group[0], f"{REFERENCE_VARIANT} (same seed, run's cache)"
+                try:
+                    ref_img = read_pfm(cached)
+                except (OSError, ImageError) as err:
+                    ref_img = f"cannot read {os.path.basename(cached)}: {err}"
         out.append(f'<h3>{e(point)}</h3>')
         for rec in group:
             if rec.variant == REFERENCE_VARIANT and len(group) > 1:
@@ -205,7 +256,7 @@ def _images_section(results: Results) -> str:
             out.append(f'<figure><img alt="{e(rec.variant)} render" class="render" '
                        f'src="{png_data_uri(image_png(img))}"><figcaption>{e(rec.variant)} '
                        f"({img.shape[1]}\u00d7{img.shape[0]})</figcaption></figure>")
-            if rec is ref:
+            if rec is ref and rec.variant == REFERENCE_VARIANT:
                 pass
             elif ref is None:
                 out.append('<p class="warn">no reference image at this point</p>')
@@ -222,10 +273,10 @@ def _images_section(results: Results) -> str:
                 rmse = float(np.sqrt(np.mean((img.astype(np.float64) - ref_img) ** 2)))
                 out.append(f'<figure><img alt="reference render" class="render" '
                            f'src="{ref_png[id(ref_img)]}"><figcaption>'
-                           f"{REFERENCE_VARIANT}</figcaption></figure>")
+                           f"{e(ref_label)}</figcaption></figure>")
                 out.append(f'<figure><img alt="{e(rec.variant)} error heat map" class="heat" '
                            f'src="{png_data_uri(heat)}"><figcaption>|{e(rec.variant)} \u2212 '
-                           f"{REFERENCE_VARIANT}|: max {vmax:.3g}, RMSE {rmse:.3g}"
+                           f"reference|: max {vmax:.3g}, RMSE {rmse:.3g}"
                            "</figcaption></figure>")
             out.append("</div>")
     out.append("</section>")

@@ -181,6 +181,8 @@ def _is_number(v: Any) -> bool:
 def _stats(where: str, timing: dict[str, Any], key: str, required: bool) -> TimeStats | None:
     samples = timing.get(key)
     stats = timing.get(key + "_stats")
+    if samples == [] and stats is None:
+        samples = None  # how the runner says "not measured" (kernel time of a CPU variant)
     if samples is None and stats is None:
         if required:
             raise ResultsError(f"{where}.{key}: missing")

@@ -26,6 +26,7 @@ from raylab_results import Record, Results
 
 SWEEP_AXES = ("spheres", "depth", "spp")
 AXIS_LABEL = {"spheres": "Spheres", "depth": "Max depth", "spp": "Samples per pixel"}
+AXIS_CAPTION = {"spheres": "sphere count", "depth": "max depth", "spp": "samples per pixel"}
 
 # The paper's metric names (nvprof) and what they mean; other names print their source metric.
 # The metric catalog's descriptions (profiling/metric_catalog.cpp), the paper's Table 1 first and
@@ -112,7 +113,8 @@ def describe_point(params: dict[str, Any], exclude: Iterable[str] = ("variant",)
     if "depth" in p:
         parts.append(f"max depth {units.param(p.pop('depth'))}")
     if "spp" in p:
-        parts.append(f"{units.param(p.pop('spp'))} samples per pixel")
+        spp = p.pop("spp")
+        parts.append(f"{units.param(spp)} sample{'' if spp == 1 else 's'} per pixel")
     if "seed" in p:
         parts.append(f"seed {p.pop('seed')}")
     parts += [f"{k} {units.param(v)}" for k, v in sorted(p.items())]
@@ -323,7 +325,7 @@ def sweep_table(results: Results, group: list[Record], axis: str, opts: Options,
                 d.update({"rmse": e.get("rmse"), "relative_mse": e.get("relative_mse")})
         rows.append(row)
         data.append(d)
-    caption = (f"Time and rays per second against {AXIS_LABEL.get(axis, axis).lower()} "
+    caption = (f"Time and rays per second against {AXIS_CAPTION.get(axis, axis)} "
                f"({describe_point(group[0].params, ('variant', axis))}); "
                f"{time_description(opts)}; rays per second as the runner measured them (median "
                f"kernel time for GPU variants where measured, else median wall time).")
@@ -332,7 +334,7 @@ def sweep_table(results: Results, group: list[Record], axis: str, opts: Options,
     hw = hardware_line(results, group)
     if hw:
         caption += f" {hw}."
-    return Table(key=key, title=f"Sweep: {AXIS_LABEL.get(axis, axis).lower()}", caption=caption,
+    return Table(key=key, title=f"Sweep: {AXIS_CAPTION.get(axis, axis)}", caption=caption,
                  columns=columns, rows=rows, data=data, notes=notes, kind=f"sweep-{axis}")
 
 

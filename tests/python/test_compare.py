@@ -324,3 +324,10 @@ def test_raylab_compare_help_and_usage():
     assert p.returncode == 0 and "--budget" in p.stdout
     p = subprocess.run([RAYLAB_BIN, "compare", TABLE2], capture_output=True, text=True)
     assert p.returncode == 2
+
+
+def test_runner_output_against_itself(tmp_path):
+    runner = os.path.join(DATA, "runner", "runner-cpu.json")
+    rc, out, err = run_compare(tmp_path, runner, runner)
+    assert rc == 0, err
+    assert out.count("same (within noise)") == 8

@@ -465,3 +465,25 @@ def test_raylab_report_invalid_file_exit_2(tmp_path):
                        capture_output=True, text=True, timeout=60)
     assert p.returncode == 2
     assert "schema" in p.stderr
+
+
+# ---------------------------------------------------------------------------------------------
+# A file written by `raylab run` itself (CPU variants, 16x9; data/runner/, see its README)
+
+RUNNER = os.path.join(DATA, "runner", "runner-cpu.json")
+
+
+def test_runner_output_reads_and_reports(tmp_path):
+    res = raylab_results.load(RUNNER)
+    assert len(res.records) == 8 and all(r.ok for r in res.records)
+    assert all(r.kernel is None for r in res.records)  # "kernel_ms": [] on the CPU
+    kinds = {t.kind for t in tables.build_tables(res)}
+    assert {"table2", "table1", "sweep-spheres", "sweep-spp"} <= kinds
+    t1 = next(t for t in tables.build_tables(res) if t.kind == "table1")
+    assert "cpu_time_ms" in [r[0] for r in t1.rows]
+    p = run_report([RUNNER, "-o", str(tmp_path / "o"), "--format", "html,md"])
+    assert p.returncode == 0, p.stderr
+    text = (tmp_path / "o" / "report.html").read_text(encoding="utf-8")
+    # The records carry no reference variant: the heat maps use the runner's reference cache.
+    assert text.count("error heat map") == 8
+    assert "same seed, run&#x27;s cache" in text
