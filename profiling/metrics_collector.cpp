@@ -108,6 +108,74 @@ void CUPTIAPI on_launch(void* userdata, CUpti_CallbackDomain domain, CUpti_Callb
   log->names.push_back(cb->symbolName ? cb->symbolName : "(unnamed kernel)");
 }
 
+// The host side of the range profiler (needs no GPU): metric check, config image, passes.
+struct HostConfig {
+  CUpti_Profiler_Host_Object* host = nullptr;  // the caller deinitializes it, also on failure
+  std::vector<uint8_t> config;
+  int passes = 0;
+  std::map<std::string, std::string> units;  // hardware metric -> dimension unit
+};
+
+std::string build_host_config(const cupti::Api& a, const std::string& chip,
+                              const uint8_t* availability, const std::vector<const char*>& names,
+                              HostConfig& out) {
+  CUpti_Profiler_Host_Initialize_Params init{};
+  init.structSize = CUpti_Profiler_Host_Initialize_Params_STRUCT_SIZE;
+  init.profilerType = CUPTI_PROFILER_TYPE_RANGE_PROFILER;
+  init.pChipName = chip.c_str();
+  init.pCounterAvailabilityImage = availability;
+  if (auto r = a.cuptiProfilerHostInitialize(&init); r != CUPTI_SUCCESS)
+    return cupti::error_message(a, ("cuptiProfilerHostInitialize (chip " + chip + ")").c_str(), r);
+  out.host = init.pHostObject;
+  // One metric at a time first, so an unsupported one is named.
+  for (const char* name : names) {
+    CUpti_Profiler_Host_GetMetricProperties_Params props{};
+    props.structSize = CUpti_Profiler_Host_GetMetricProperties_Params_STRUCT_SIZE;
+    props.pHostObject = out.host;
+    props.pMetricName = name;
+    if (auto r = a.cuptiProfilerHostGetMetricProperties(&props); r != CUPTI_SUCCESS)
+      return "metric " + std::string(name) + " is not supported on " + chip + " (" +
+             cupti::error_message(a, "cuptiProfilerHostGetMetricProperties", r) + ")";
+    out.units[name] = props.pDimUnit ? props.pDimUnit : "";
+  }
+  CUpti_Profiler_Host_ConfigAddMetrics_Params add{};
+  add.structSize = CUpti_Profiler_Host_ConfigAddMetrics_Params_STRUCT_SIZE;
+  add.pHostObject = out.host;
+  add.ppMetricNames = const_cast<const char**>(names.data());
+  add.numMetrics = names.size();
+  if (auto r = a.cuptiProfilerHostConfigAddMetrics(&add); r != CUPTI_SUCCESS)
+    return cupti::error_message(a, "cuptiProfilerHostConfigAddMetrics", r);
+  CUpti_Profiler_Host_GetConfigImageSize_Params size{};
+  size.structSize = CUpti_Profiler_Host_GetConfigImageSize_Params_STRUCT_SIZE;
+  size.pHostObject = out.host;
+  if (auto r = a.cuptiProfilerHostGetConfigImageSize(&size); r != CUPTI_SUCCESS)
+    return cupti::error_message(a, "cuptiProfilerHostGetConfigImageSize", r);
+  out.config.resize(size.configImageSize);
+  CUpti_Profiler_Host_GetConfigImage_Params image{};
+  image.structSize = CUpti_Profiler_Host_GetConfigImage_Params_STRUCT_SIZE;
+  image.pHostObject = out.host;
+  image.configImageSize = out.config.size();
+  image.pConfigImage = out.config.data();
+  if (auto r = a.cuptiProfilerHostGetConfigImage(&image); r != CUPTI_SUCCESS)
+    return cupti::error_message(a, "cuptiProfilerHostGetConfigImage", r);
+  CUpti_Profiler_Host_GetNumOfPasses_Params passes{};
+  passes.structSize = CUpti_Profiler_Host_GetNumOfPasses_Params_STRUCT_SIZE;
+  passes.configImageSize = out.config.size();
+  passes.pConfigImage = out.config.data();
+  if (auto r = a.cuptiProfilerHostGetNumOfPasses(&passes); r != CUPTI_SUCCESS)
+    return cupti::error_message(a, "cuptiProfilerHostGetNumOfPasses", r);
+  out.passes = static_cast<int>(passes.numOfPasses);
+  return "";
+}
+
+void destroy_host(const cupti::Api& a, CUpti_Profiler_Host_Object* host) {
+  if (!host) return;
+  CUpti_Profiler_Host_Deinitialize_Params p{};
+  p.structSize = CUpti_Profiler_Host_Deinitialize_Params_STRUCT_SIZE;
+  p.pHostObject = host;
+  a.cuptiProfilerHostDeinitialize(&p);
+}
+
 // One metrics collection; the destructor undoes whatever was set up, in reverse order.
 class RangeProfilerRun {
  public:
@@ -182,53 +250,13 @@ class RangeProfilerRun {
     if (auto r = a_.cuptiProfilerGetCounterAvailability(&avail); r != CUPTI_SUCCESS)
       return cupti::error_message(a_, "cuptiProfilerGetCounterAvailability", r);
 
-    CUpti_Profiler_Host_Initialize_Params host{};
-    host.structSize = CUpti_Profiler_Host_Initialize_Params_STRUCT_SIZE;
-    host.profilerType = CUPTI_PROFILER_TYPE_RANGE_PROFILER;
-    host.pChipName = chip_.c_str();
-    host.pCounterAvailabilityImage = availability_.data();
-    if (auto r = a_.cuptiProfilerHostInitialize(&host); r != CUPTI_SUCCESS)
-      return cupti::error_message(a_, "cuptiProfilerHostInitialize", r);
-    host_ = host.pHostObject;
-
-    // One metric at a time first, so an unsupported one is named.
-    for (const char* name : hw_names_) {
-      CUpti_Profiler_Host_GetMetricProperties_Params props{};
-      props.structSize = CUpti_Profiler_Host_GetMetricProperties_Params_STRUCT_SIZE;
-      props.pHostObject = host_;
-      props.pMetricName = name;
-      if (auto r = a_.cuptiProfilerHostGetMetricProperties(&props); r != CUPTI_SUCCESS)
-        return "metric " + std::string(name) + " is not supported on " + chip_ + " (" +
-               cupti::error_message(a_, "cuptiProfilerHostGetMetricProperties", r) + ")";
-      units[name] = props.pDimUnit ? props.pDimUnit : "";
-    }
-    CUpti_Profiler_Host_ConfigAddMetrics_Params add{};
-    add.structSize = CUpti_Profiler_Host_ConfigAddMetrics_Params_STRUCT_SIZE;
-    add.pHostObject = host_;
-    add.ppMetricNames = hw_names_.data();
-    add.numMetrics = hw_names_.size();
-    if (auto r = a_.cuptiProfilerHostConfigAddMetrics(&add); r != CUPTI_SUCCESS)
-      return cupti::error_message(a_, "cuptiProfilerHostConfigAddMetrics", r);
-    CUpti_Profiler_Host_GetConfigImageSize_Params size{};
-    size.structSize = CUpti_Profiler_Host_GetConfigImageSize_Params_STRUCT_SIZE;
-    size.pHostObject = host_;
-    if (auto r = a_.cuptiProfilerHostGetConfigImageSize(&size); r != CUPTI_SUCCESS)
-      return cupti::error_message(a_, "cuptiProfilerHostGetConfigImageSize", r);
-    config_.resize(size.configImageSize);
-    CUpti_Profiler_Host_GetConfigImage_Params image{};
-    image.structSize = CUpti_Profiler_Host_GetConfigImage_Params_STRUCT_SIZE;
-    image.pHostObject = host_;
-    image.configImageSize = config_.size();
-    image.pConfigImage = config_.data();
-    if (auto r = a_.cuptiProfilerHostGetConfigImage(&image); r != CUPTI_SUCCESS)
-      return cupti::error_message(a_, "cuptiProfilerHostGetConfigImage", r);
-    CUpti_Profiler_Host_GetNumOfPasses_Params passes{};
-    passes.structSize = CUpti_Profiler_Host_GetNumOfPasses_Params_STRUCT_SIZE;
-    passes.configImageSize = config_.size();
-    passes.pConfigImage = config_.data();
-    if (auto r = a_.cuptiProfilerHostGetNumOfPasses(&passes); r != CUPTI_SUCCESS)
-      return cupti::error_message(a_, "cuptiProfilerHostGetNumOfPasses", r);
-    passes_ = static_cast<int>(passes.numOfPasses);
+    HostConfig host;
+    std::string e = build_host_config(a_, chip_, availability_.data(), hw_names_, host);
+    host_ = host.host;
+    if (!e.empty()) return e;
+    config_ = std::move(host.config);
+    passes_ = host.passes;
+    units = std::move(host.units);
 
     if (auto r = a_.cuptiSubscribe(&subscriber_, &on_launch, &launches_); r != CUPTI_SUCCESS)
       return cupti::error_message(a_, "cuptiSubscribe", r);
@@ -375,13 +403,8 @@ class RangeProfilerRun {
       a_.cuptiUnsubscribe(subscriber_);
       subscribed_ = false;
     }
-    if (host_) {
-      CUpti_Profiler_Host_Deinitialize_Params p{};
-      p.structSize = CUpti_Profiler_Host_Deinitialize_Params_STRUCT_SIZE;
-      p.pHostObject = host_;
-      a_.cuptiProfilerHostDeinitialize(&p);
-      host_ = nullptr;
-    }
+    destroy_host(a_, host_);
+    host_ = nullptr;
     if (profiler_initialized_) {
       CUpti_Profiler_DeInitialize_Params p{};
       p.structSize = CUpti_Profiler_DeInitialize_Params_STRUCT_SIZE;
@@ -487,6 +510,40 @@ MetricsResult collect_gpu_metrics(const std::vector<std::string>& metrics,
                     std::to_string(ranges.size()) + " profiled ranges; kernel names may be off";
   result.collection_ms = ms_since(start);
   return result;
+#endif
+}
+
+ChipMetricCheck check_metrics_for_chip(const std::string& chip,
+                                       const std::vector<std::string>& metrics) {
+  ChipMetricCheck check;
+  std::vector<std::string> hw;
+  try {
+    std::vector<std::string> names;
+    for (const std::string& entry : metrics)
+      for (const std::string& n : expand_metric_list(entry)) names.push_back(n);
+    hw = hw_metrics_for(names);
+  } catch (const std::invalid_argument& e) {
+    check.reason = e.what();
+    return check;
+  }
+#ifndef RAYLAB_HAVE_CUPTI
+  (void)chip;
+  check.reason = "raylab was built without CUPTI";
+  return check;
+#else
+  const cupti::Api* a = cupti::api(&check.reason);
+  if (!a) return check;
+  std::vector<const char*> names;
+  for (const std::string& h : hw) names.push_back(h.c_str());
+  HostConfig host;
+  check.reason = build_host_config(*a, chip, nullptr, names, host);
+  destroy_host(*a, host.host);
+  if (!check.reason.empty()) return check;
+  check.ok = true;
+  check.passes = host.passes;
+  check.config_image_bytes = host.config.size();
+  check.units = std::move(host.units);
+  return check;
 #endif
 }
 

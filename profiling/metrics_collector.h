@@ -47,6 +47,18 @@ MetricsResult collect_gpu_metrics(const std::vector<std::string>& metrics,
 
 nlohmann::json to_json(const MetricsResult& r);
 
+// Host-only check (no GPU, no driver): are `metrics` (catalog or raw names, or "paper"/"all")
+// all valid for `chip` (e.g. "GH100"), and in how many passes would they be collected?
+struct ChipMetricCheck {
+  bool ok = false;
+  std::string reason;  // the first unsupported metric, or why the check could not run
+  int passes = 0;
+  size_t config_image_bytes = 0;
+  std::map<std::string, std::string> units;  // hardware metric -> unit, as CUPTI reports it
+};
+ChipMetricCheck check_metrics_for_chip(const std::string& chip,
+                                       const std::vector<std::string>& metrics);
+
 // Aggregates kernels' values as MetricsResult::values does (sums for counts, duration-weighted
 // means for rates and percentages); used for the whole frame and per kernel name.
 std::map<std::string, MetricValue> aggregate_metric_values(const std::vector<KernelMetrics>& kernels);
