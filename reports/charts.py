@@ -23,6 +23,7 @@ import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
+import matplotlib.ticker  # noqa: E402
 import numpy as np  # noqa: E402
 
 import tables  # noqa: E402
@@ -62,8 +63,25 @@ def _scene_gpu(results: Results, records: list[Record]) -> str:
     parts = []
     if scenes:
         parts.append("scene " + ", ".join(scenes))
-    parts.append("GPU " + (", ".join(gpus) if gpus else "none"))
+    if gpus:
+        parts.append("GPU " + ", ".join(gpus))
+    else:
+        cpu = (results.environment.get("host") or {}).get("cpu_model")
+        parts.append("no GPU" + (f", CPU {cpu}" if cpu else ""))
     return "; ".join(parts)
+
+
+def _plain_log_ticks(ax, which: str) -> None:
+    """Tick labels on a log axis as plain numbers (0.5, 8, 20, 1,000), not 8x10^0."""
+    fmt = matplotlib.ticker.FuncFormatter(lambda v, _: f"{units.round_sig(v):,g}" if v > 0
+                                          else "")
+    axis = ax.xaxis if which == "x" else ax.yaxis
+    axis.set_major_formatter(fmt)
+    lo, hi = (ax.get_xlim() if which == "x" else ax.get_ylim())
+    if lo > 0 and hi / lo < 20:  # less than about a decade: label the minor ticks too
+        axis.set_minor_formatter(fmt)
+    else:
+        axis.set_minor_formatter(matplotlib.ticker.NullFormatter())
 
 
 def _time_label(opts: tables.Options) -> str:
@@ -111,8 +129,10 @@ def sweep_chart(results: Results, group: list[Record], axis: str, opts: tables.O
     log_y = axis == "spheres" or (all_y and max(all_y) / max(min(all_y), 1e-12) > 30)
     if axis == "spheres":
         ax.set_xscale("log")
+        _plain_log_ticks(ax, "x")
     if log_y:
         ax.set_yscale("log")
+        _plain_log_ticks(ax, "y")
     xlabel = {"spheres": "Sphere count", "depth": "Max depth (bounces)",
               "spp": "Samples per pixel"}.get(axis, axis)
     ax.set_xlabel(xlabel + (" (log scale)" if axis == "spheres" else ""))
@@ -162,6 +182,8 @@ def speed_error_chart(results: Results, group: list[Record], opts: tables.Option
                label="Pareto front", zorder=3)
     ax.set_xscale("log")
     ax.set_yscale("log")
+    _plain_log_ticks(ax, "x")
+    _plain_log_ticks(ax, "y")
     xlabel = _time_label(opts) + " (log scale)"
     ylabel = ERROR_LABEL.get(metric, metric) + " (log scale)"
     ax.set_xlabel(xlabel)
