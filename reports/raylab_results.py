@@ -12,6 +12,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import re
 import statistics
 import sys
 from dataclasses import dataclass, field
@@ -302,6 +303,11 @@ def _finish(path: str, header: dict[str, Any], raw_records: list[Any],
 
 def load(path: str) -> Results:
     """Loads and validates `path` (JSON document, or JSON lines when it ends in .jsonl)."""
+    warnings: list[str] = []
+    if not os.path.exists(path) and os.path.exists(path + ".jsonl"):
+        # The run did not finish (no final document yet): read what it appended.
+        warnings.append(f"{path} does not exist; read the unfinished run's {path}.jsonl")
+        path += ".jsonl"
     try:
         with open(path, encoding="utf-8") as f:
             text = f.read()
@@ -309,13 +315,15 @@ def load(path: str) -> Results:
         raise ResultsError(f"{path}: cannot read ({e.strerror})") from None
     try:
         if path.endswith(".jsonl"):
-            return _load_jsonl(path, text)
+            res = _load_jsonl(path, text)
+            res.warnings[:0] = warnings
+            return res
         try:
             doc = json.loads(text)
         except json.JSONDecodeError as e:
             raise ResultsError(f"{path}: not valid JSON (line {e.lineno}, column {e.colno}: "
                                f"{e.msg})") from None
-        header = _check_header(doc, "")
+        _check_header(doc, "")
         records = doc.get("records")
         if not isinstance(records, list):
             raise ResultsError("records: missing or not a list")
@@ -347,7 +355,13 @@ def _load_jsonl(path: str, text: str) -> Results:
                 break
             raise ResultsError(f"line {n}: not valid JSON ({e.msg})") from None
     header = _check_header(objs[0], "line 1: ")
-    return _finish(path, header, objs[1:], warnings)
+    try:
+        return _finish(path, header, objs[1:], warnings)
+    except ResultsError as e:
+        # records[i] is line i + 2 of the file (blank lines aside): say both.
+        raise ResultsError(re.sub(r"records\[(\d+)\]",
+                                  lambda m: f"line {int(m.group(1)) + 2} (records[{m.group(1)}])",
+                                  str(e), count=1)) from None
 
 
 if __name__ == "__main__":  # a quick check: python3 raylab_results.py FILE

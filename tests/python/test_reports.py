@@ -487,3 +487,21 @@ def test_runner_output_reads_and_reports(tmp_path):
     # The records carry no reference variant: the heat maps use the runner's reference cache.
     assert text.count("error heat map") == 8
     assert "same seed, run&#x27;s cache" in text
+
+
+def test_jsonl_errors_name_the_line(tmp_path):
+    lines = open(os.path.join(DATA, "table2.json.jsonl")).read().splitlines()
+    rec = json.loads(lines[3])
+    del rec["params"]
+    lines[3] = json.dumps(rec)
+    p = tmp_path / "r.json.jsonl"
+    p.write_text("\n".join(lines) + "\n")
+    with pytest.raises(raylab_results.ResultsError, match=r"line 4 \(records\[2\]\)\.params"):
+        raylab_results.load(str(p))
+
+
+def test_unfinished_run_reads_the_jsonl(tmp_path):
+    shutil.copy(os.path.join(DATA, "table2.json.jsonl"), tmp_path / "run.json.jsonl")
+    res = raylab_results.load(str(tmp_path / "run.json"))
+    assert len(res.records) == 6
+    assert "unfinished run" in res.warnings[0]
