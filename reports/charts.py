@@ -99,6 +99,14 @@ def _save(fig, outdir: str, name: str) -> list[str]:
     return files
 
 
+def _style(results: Results, variant: str) -> dict[str, str]:
+    """One colour and marker per variant, the same in every chart of a report."""
+    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    variants = results.variants()
+    i = variants.index(variant) if variant in variants else len(variants)
+    return {"color": colors[i % len(colors)], "marker": MARKERS[i % len(MARKERS)]}
+
+
 def _by_variant(results: Results, records: list[Record]) -> dict[str, list[Record]]:
     out: dict[str, list[Record]] = {}
     for v in results.variants():
@@ -113,7 +121,7 @@ def sweep_chart(results: Results, group: list[Record], axis: str, opts: tables.O
     fig, ax = plt.subplots(figsize=(7, 4.5))
     series = []
     all_y = []
-    for i, (variant, recs) in enumerate(_by_variant(results, group).items()):
+    for variant, recs in _by_variant(results, group).items():
         recs = sorted(recs, key=lambda r: r.params[axis])
         x = [float(r.params[axis]) for r in recs]
         ts = [r.time(opts.time) for r in recs]
@@ -123,8 +131,8 @@ def sweep_chart(results: Results, group: list[Record], axis: str, opts: tables.O
         all_y += y
         slope = fit_slope(x, y) if axis == "spheres" else None
         label = variant if slope is None else f"{variant} (slope {slope:.2f})"
-        ax.errorbar(x, y, yerr=[lo, hi], marker=MARKERS[i % len(MARKERS)], capsize=3,
-                    label=label, linewidth=1.3, markersize=5)
+        ax.errorbar(x, y, yerr=[lo, hi], capsize=3, label=label, linewidth=1.3,
+                    markersize=5, **_style(results, variant))
         series.append({"label": label, "variant": variant, "x": x, "y": y, "slope": slope})
     log_y = axis == "spheres" or (all_y and max(all_y) / max(min(all_y), 1e-12) > 30)
     if axis == "spheres":
@@ -163,13 +171,12 @@ def speed_error_chart(results: Results, group: list[Record], opts: tables.Option
                       outdir: str, name: str) -> dict[str, Any]:
     fig, ax = plt.subplots(figsize=(7, 4.5))
     series, points = [], []
-    for i, (variant, recs) in enumerate(_by_variant(results, group).items()):
+    for variant, recs in _by_variant(results, group).items():
         recs = sorted(recs, key=lambda r: r.time(opts.time).get(opts.stat))
         x = [r.time(opts.time).get(opts.stat) for r in recs]
         y = [r.image_error()[metric] for r in recs]
         spp = [r.params.get("spp") for r in recs]
-        ax.plot(x, y, marker=MARKERS[i % len(MARKERS)], label=variant, linewidth=1.3,
-                markersize=5)
+        ax.plot(x, y, label=variant, linewidth=1.3, markersize=5, **_style(results, variant))
         for xx, yy, s in zip(x, y, spp):
             ax.annotate(f"{s}", (xx, yy), textcoords="offset points", xytext=(4, 3), fontsize=6)
         series.append({"label": variant, "variant": variant, "x": x, "y": y, "spp": spp})

@@ -125,6 +125,7 @@ figcaption { font-size: .85em; color: #444; }
 .images figure img { image-rendering: pixelated; width: 360px; }
 .images figure img.heat { width: auto; max-width: 420px; image-rendering: auto; }
 ul.notes { font-size: .85em; color: #444; } .warn { color: #a40; }
+nav ul { font-size: .85em; columns: 2; } nav ul ul { columns: 1; }
 """
 
 
@@ -299,6 +300,18 @@ def write_html(results: Results, table_list: list[tables.Table], charts: list[di
     for w in results.warnings:
         out.append(f'<p class="warn">{e(w)}</p>')
     out.append("</section>")
+    nav = ['<nav id="contents"><h2>Contents</h2><ul>', '<li><a href="#tables">Tables</a><ul>']
+    nav += [f'<li><a href="#{e(t.key)}">{e(t.title)}: {e(t.key)}</a></li>' for t in table_list]
+    nav.append("</ul></li>")
+    if charts:
+        nav.append('<li><a href="#charts">Charts</a><ul>')
+        nav += [f'<li><a href="#chart-{e(c["name"])}">{e(c["name"])}</a></li>' for c in charts]
+        nav.append("</ul></li>")
+    images = _images_section(results)
+    if images:
+        nav.append('<li><a href="#images">Rendered images</a></li>')
+    nav.append("</ul></nav>")
+    out += nav
     out.append('<section id="tables"><h2>Tables</h2>')
     out += [tables.to_html(t) for t in table_list]
     out.append("</section>")
@@ -312,7 +325,7 @@ def write_html(results: Results, table_list: list[tables.Table], charts: list[di
                        f'alt="{e(c["title"])}" src="{uri}"><figcaption>{e(c["title"])}'
                        f"</figcaption></figure>")
         out.append("</section>")
-    out.append(_images_section(results))
+    out.append(images)
     out.append("</body></html>\n")
     text = "\n".join(out)
     with open(path, "w", encoding="utf-8") as f:

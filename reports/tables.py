@@ -425,6 +425,11 @@ def latex_escape(text: str) -> str:
     return "".join(_LATEX_ESCAPES.get(ch, ch) for ch in text)
 
 
+def latex_cell(text: str) -> str:
+    """Escaped, with a minus sign (not a hyphen) before negative numbers: $-$65.11\\%."""
+    return re.sub(r"(^|[\s(])-(?=[0-9.])", r"\1$-$", latex_escape(text))
+
+
 def to_latex(tables: list[Table]) -> str:
     """Tables for \\usepackage{booktabs}; one table environment each."""
     out = ["% raylab report tables; needs \\usepackage{booktabs}", ""]
@@ -436,7 +441,7 @@ def to_latex(tables: list[Table]) -> str:
                 f"\\label{{tab:{t.key}}}",
                 f"\\begin{{tabular}}{{{spec}}}", "\\toprule",
                 " & ".join(latex_escape(c.header) for c in t.columns) + " \\\\", "\\midrule"]
-        out += [" & ".join(latex_escape(c) for c in row) + " \\\\" for row in t.rows]
+        out += [" & ".join(latex_cell(c) for c in row) + " \\\\" for row in t.rows]
         out += ["\\bottomrule", "\\end{tabular}"]
         if t.notes:
             out.append("\\par\\footnotesize " + "; ".join(latex_escape(n) for n in t.notes))
