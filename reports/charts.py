@@ -238,6 +238,9 @@ def metric_chart(results: Results, group: list[Record], outdir: str,
         ax.set_xticks(range(len(vs)), vs, rotation=30, ha="right", fontsize=7)
         ax.set_title(metric, fontsize=8)
         ax.set_ylabel(unit or "count", fontsize=7)
+        ax.yaxis.set_major_formatter(matplotlib.ticker.FuncFormatter(
+            lambda v, _, u=unit: units.metric(v, u) if v >= 0 else ""))
+        ax.tick_params(axis="y", labelsize=7)
         ax.grid(axis="x", visible=False)
         ax.margins(y=0.18)
         series.append({"label": metric, "unit": unit, "x": vs, "y": vals})

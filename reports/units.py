@@ -42,6 +42,8 @@ def sig(x: float, sig: int = SIG, thousands: bool = True) -> str:
 def time_unit(ms: float) -> tuple[str, float]:
     """The unit a time of `ms` milliseconds reads best in, and its size in milliseconds."""
     a = abs(round_sig(ms))
+    if a == 0:
+        return "ms", 1.0
     for name, size in _TIME_UNITS:
         if a >= size:
             return name, size
