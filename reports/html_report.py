@@ -164,7 +164,10 @@ def _header_rows(results: Results) -> list[tuple[str, str]]:
                           f"{build.get('compiler', '?')} {build.get('cxx_flags', '')}".strip()))
     feats = build.get("features") or {}
     if feats:
-        rows.append(("Features", ", ".join(f"{k} {v}" for k, v in feats.items())))
+        def show(v):
+            return ("yes" if v else "no") if isinstance(v, bool) else str(v)
+        rows.append(("Features", ", ".join(f"{k} {show(v)}" for k, v in feats.items()
+                                           if v not in ("", None))))
     return rows
 
 
