@@ -109,11 +109,8 @@ nlohmann::json settings_json(const RenderSettings& s) {
 void run_cpu(const ProfileOptions& o, const VariantInfo& info, Renderer& renderer,
              nlohmann::json& doc) {
   Image image;
-  CpuCounters c;
-  {
-    NvtxRange range(nvtx_names::kRender);
-    c = measure_cpu([&] { renderer.render(image); });
-  }
+  // The variant's own NVTX ranges (prepare, render) mark the work.
+  CpuCounters c = measure_cpu([&] { renderer.render(image); });
   std::printf("%s on %s, %ux%u, %u spp, depth %u (CPU)\n", info.name.c_str(),
               o.scene_file.c_str(), image.width, image.height, o.settings.spp,
               o.settings.max_depth);

@@ -3,6 +3,8 @@
 // trace at a time.
 #include "profiling/activity_trace.h"
 
+#include <cxxabi.h>
+
 #include <atomic>
 #include <cstdlib>
 #include <map>
@@ -14,6 +16,32 @@
 #include "profiling/nvtx.h"
 
 namespace raylab {
+
+std::string short_kernel_name(const std::string& symbol) {
+  std::string name = symbol;
+  int status = 0;
+  if (char* demangled = abi::__cxa_demangle(symbol.c_str(), nullptr, nullptr, &status)) {
+    if (status == 0) name = demangled;
+    std::free(demangled);
+  }
+  // Cut the parameter list, then the return type and namespaces, at template depth 0.
+  int depth = 0;
+  size_t args = std::string::npos, start = 0;
+  for (size_t i = 0; i < name.size(); ++i) {
+    char c = name[i];
+    if (c == '<') ++depth;
+    if (c == '>' && depth > 0) --depth;
+    if (depth != 0) continue;
+    if (c == '(' && i > 0) {
+      args = i;
+      break;
+    }
+    if (c == ' ') start = i + 1;
+    if (c == ':' && i + 1 < name.size() && name[i + 1] == ':') start = i + 2;
+  }
+  name = name.substr(0, args);
+  return start < name.size() ? name.substr(start) : name;
+}
 
 #ifdef RAYLAB_HAVE_CUPTI
 namespace {
@@ -64,7 +92,7 @@ void CUPTIAPI complete_buffer(CUcontext, uint32_t, uint8_t* buffer, size_t, size
         case CUPTI_ACTIVITY_KIND_CONCURRENT_KERNEL:
         case CUPTI_ACTIVITY_KIND_KERNEL: {
           const auto* k = reinterpret_cast<const CUpti_ActivityKernel10*>(record);
-          g_state.kernels.push_back({k->name ? k->name : "", k->start, k->end, k->correlationId});
+          g_state.kernels.push_back({k->name ? short_kernel_name(k->name) : "", k->start, k->end, k->correlationId});
           break;
         }
         case CUPTI_ACTIVITY_KIND_MEMCPY: {

@@ -23,6 +23,10 @@ struct MemcpyRecord {
   std::string range;
 };
 
+// "render_fixed" from "_ZN6raylab12render_fixedENS_9SceneViewENS_8PixelJobE": demangled, without
+// namespace, return type and parameters, so profiles read like the paper's tables.
+std::string short_kernel_name(const std::string& symbol);
+
 // One trace at a time per process (CUPTI allows one subscriber); a second one is unavailable.
 class ActivityTrace {
  public:

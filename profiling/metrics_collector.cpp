@@ -18,6 +18,7 @@
 #include <mutex>
 #include <stdexcept>
 
+#include "profiling/activity_trace.h"
 #include "profiling/cupti_api.h"
 #include "profiling/gpu_devices.h"
 #include "profiling/metric_catalog.h"
@@ -105,7 +106,7 @@ void CUPTIAPI on_launch(void* userdata, CUpti_CallbackDomain domain, CUpti_Callb
   if (driver && t_in_runtime_launch) return;
   if (runtime) t_in_runtime_launch = true;
   std::lock_guard<std::mutex> lock(log->mutex);
-  log->names.push_back(cb->symbolName ? cb->symbolName : "(unnamed kernel)");
+  log->names.push_back(cb->symbolName ? short_kernel_name(cb->symbolName) : "(unnamed kernel)");
 }
 
 // The host side of the range profiler (needs no GPU): metric check, config image, passes.
@@ -526,6 +527,8 @@ ChipMetricCheck check_metrics_for_chip(const std::string& chip,
     check.reason = e.what();
     return check;
   }
+  // The same list the collector configures.
+  if (std::find(hw.begin(), hw.end(), kDurationMetric) == hw.end()) hw.push_back(kDurationMetric);
 #ifndef RAYLAB_HAVE_CUPTI
   (void)chip;
   check.reason = "raylab was built without CUPTI";

@@ -1,0 +1,194 @@
+// The collector on a real device: each paper CUDA variant profiled with the whole catalog,
+// values finite and within their possible ranges, and the paper's findings as checks
+// (flop_count_dp > 0 only where doubles leak; shared memory metrics > 0 only for cuda-shared).
+// Skips, saying why, without a device or without profiling permission.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <filesystem>
+#include <memory>
+#include <string>
+
+#include "profiling/activity_trace.h"
+#include "profiling/gpu_devices.h"
+#include "profiling/metric_catalog.h"
+#include "profiling/metrics_collector.h"
+#include "renderers/registry.h"
+#include "renderers/scene/generator.h"
+#include "renderers/scene/scene_json.h"
+
+namespace raylab {
+namespace {
+
+#define REQUIRE_GPU()                                                          \
+  do {                                                                         \
+    GpuInventory gpus = query_gpus();                                          \
+    if (gpus.devices.empty()) GTEST_SKIP() << "no CUDA device: " << gpus.reason_none; \
+  } while (0)
+
+// The paper's scene when the file is there, else the paper's generator (1000 spheres).
+const Scene& paper_scene() {
+  static const Scene scene = [] {
+    const std::string file = RAYLAB_SOURCE_DIR "/scenes/paper-benchmark.json";
+    if (std::filesystem::exists(file)) return load_scene_file(file);
+    return generate_paper_scene(1000, 1);
+  }();
+  return scene;
+}
+
+// Small enough for kernel replay of the whole catalog to take seconds, not minutes.
+RenderSettings test_settings() {
+  RenderSettings s;
+  s.width = 320;
+  s.height = 180;
+  s.spp = 2;
+  s.max_depth = 5;
+  s.seed = 1;
+  return s;
+}
+
+struct Profiled {
+  MetricsResult result;
+  std::string skip;  // set when the test must skip (variant missing, no permission)
+};
+
+Profiled profile_variant(const std::string& name, const std::vector<std::string>& metrics) {
+  Profiled p;
+  const VariantInfo* info = Registry::instance().find(name);
+  if (!info) {
+    p.skip = name + " is not registered in this build";
+    return p;
+  }
+  std::unique_ptr<Renderer> renderer = info->create();
+  renderer->prepare(paper_scene(), test_settings());
+  Image image;
+  renderer->render(image);  // warm-up outside the metrics pass
+  p.result = collect_gpu_metrics(metrics, [&] { renderer->render(image); });
+  if (p.result.status != "ok" && p.result.reason.find("INSUFFICIENT_PRIVILEGES") != std::string::npos)
+    p.skip = "profiling not permitted here: " + p.result.reason;
+  return p;
+}
+
+const Profiled& profiled_all(const std::string& name) {
+  static std::map<std::string, Profiled> cache;
+  auto it = cache.find(name);
+  if (it == cache.end()) it = cache.emplace(name, profile_variant(name, {"all"})).first;
+  return it->second;
+}
+
+#define PROFILE_OR_SKIP(var, name)                    \
+  REQUIRE_GPU();                                      \
+  const Profiled& var = profiled_all(name);           \
+  if (!var.skip.empty()) GTEST_SKIP() << var.skip;    \
+  ASSERT_EQ(var.result.status, "ok") << var.result.reason
+
+class PaperVariant : public ::testing::TestWithParam<std::string> {};
+
+TEST_P(PaperVariant, EveryCatalogMetricIsFiniteAndInRange) {
+  PROFILE_OR_SKIP(p, GetParam());
+  const MetricsResult& r = p.result;
+  EXPECT_GT(r.passes, 0);
+  EXPECT_GT(r.collection_ms, 0);
+  ASSERT_FALSE(r.kernels.empty());
+  for (const KernelMetrics& k : r.kernels) {
+    SCOPED_TRACE(k.name + " launch " + std::to_string(k.launch));
+    EXPECT_FALSE(k.name.empty());
+    EXPECT_GT(k.duration_ns, 0);
+    for (const CatalogMetric& m : metric_catalog()) {
+      auto it = k.values.find(m.name);
+      ASSERT_NE(it, k.values.end()) << m.name;
+      const double v = it->second.value;
+      EXPECT_TRUE(std::isfinite(v)) << m.name << " = " << v;
+      // Percentages may round a hair past 100.
+      const double slack = m.is_percentage ? 1e-6 : 0;
+      EXPECT_GE(v, m.min_value - slack) << m.name;
+      EXPECT_LE(v, m.max_value + slack) << m.name;
+      EXPECT_EQ(it->second.source, m.hw_metrics) << m.name;
+    }
+  }
+  for (const CatalogMetric& m : metric_catalog()) EXPECT_TRUE(r.values.count(m.name)) << m.name;
+}
+
+TEST_P(PaperVariant, SharedMemoryMetricsArePositiveOnlyForCudaShared) {
+  PROFILE_OR_SKIP(p, GetParam());
+  const bool shared = GetParam() == "cuda-shared";
+  for (const char* m : {"shared_efficiency", "shared_load_throughput"}) {
+    const double v = p.result.values.at(m).value;
+    if (shared)
+      EXPECT_GT(v, 0) << m;
+    else
+      EXPECT_EQ(v, 0) << m;
+  }
+}
+
+TEST_P(PaperVariant, ActivityTraceAttributesKernelsToTheRenderRange) {
+  REQUIRE_GPU();
+  const VariantInfo* info = Registry::instance().find(GetParam());
+  if (!info) GTEST_SKIP() << GetParam() << " is not registered in this build";
+  std::unique_ptr<Renderer> renderer = info->create();
+  renderer->prepare(paper_scene(), test_settings());
+  Image image;
+  renderer->render(image);
+  ActivityTrace trace;
+  ASSERT_TRUE(trace.available()) << trace.reason();
+  renderer->render(image);
+  std::vector<KernelRecord> kernels = trace.kernels();
+  ASSERT_FALSE(kernels.empty());
+  for (const KernelRecord& k : kernels) {
+    EXPECT_GT(k.end_ns, k.start_ns) << k.name;
+    EXPECT_NE(k.range.find("render"), std::string::npos)
+        << k.name << " ran in range '" << k.range << "'";
+  }
+  bool download_seen = false;
+  for (const MemcpyRecord& m : trace.memcpys()) {
+    EXPECT_GT(m.bytes, 0u);
+    if (m.kind == "DtoH" && !m.range.empty()) download_seen = true;
+  }
+  EXPECT_TRUE(download_seen) << "no device-to-host copy attributed to a range";
+}
+
+INSTANTIATE_TEST_SUITE_P(Profiling, PaperVariant,
+                         ::testing::Values("cuda-baseline", "cuda-fixed", "cuda-iterative",
+                                           "cuda-shared"),
+                         [](const auto& info) {
+                           std::string n = info.param;
+                           for (char& c : n)
+                             if (c == '-') c = '_';
+                           return n;
+                         });
+
+TEST(PaperFindings, DoublesLeakInCudaBaselineOnly) {
+  REQUIRE_GPU();
+  const Profiled& baseline = profiled_all("cuda-baseline");
+  const Profiled& fixed = profiled_all("cuda-fixed");
+  if (!baseline.skip.empty()) GTEST_SKIP() << baseline.skip;
+  if (!fixed.skip.empty()) GTEST_SKIP() << fixed.skip;
+  ASSERT_EQ(baseline.result.status, "ok") << baseline.result.reason;
+  ASSERT_EQ(fixed.result.status, "ok") << fixed.result.reason;
+  EXPECT_GT(baseline.result.values.at("flop_count_dp").value, 0);
+  EXPECT_EQ(fixed.result.values.at("flop_count_dp").value, 0);
+}
+
+TEST(CollectorFailures, UnsupportedHardwareMetricIsNamed) {
+  REQUIRE_GPU();
+  Profiled p = profile_variant("cuda-fixed", {"smsp__no_such_counter.sum"});
+  if (!p.skip.empty()) GTEST_SKIP() << p.skip;
+  EXPECT_EQ(p.result.status, "unavailable");
+  EXPECT_NE(p.result.reason.find("smsp__no_such_counter.sum"), std::string::npos)
+      << p.result.reason;
+}
+
+TEST(CollectorFailures, PaperListMatchesTheCatalogsPassCount) {
+  REQUIRE_GPU();
+  Profiled p = profile_variant("cuda-fixed", {"paper"});
+  if (!p.skip.empty()) GTEST_SKIP() << p.skip;
+  ASSERT_EQ(p.result.status, "ok") << p.result.reason;
+  ChipMetricCheck host = check_metrics_for_chip("GH100", {"paper"});
+  const std::string gpu = query_gpus().devices.front().name;
+  if (host.ok && (gpu.find("H100") != std::string::npos || gpu.find("H200") != std::string::npos))
+    EXPECT_EQ(p.result.passes, host.passes);
+  EXPECT_EQ(p.result.values.size(), expand_metric_list("paper").size());
+}
+
+}  // namespace
+}  // namespace raylab
