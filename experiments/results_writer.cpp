@@ -1,0 +1,193 @@
+#include "experiments/results_writer.h"
+
+#include <fcntl.h>
+#include <unistd.h>
+
+#include <cerrno>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <sstream>
+#include <stdexcept>
+
+namespace raylab {
+
+using nlohmann::json;
+
+namespace {
+
+std::runtime_error io_error(const std::string& path, const std::string& what) {
+  return std::runtime_error(path + ": " + what + ": " + std::strerror(errno));
+}
+
+void write_all(int fd, const std::string& text, const std::string& path) {
+  size_t done = 0;
+  while (done < text.size()) {
+    ssize_t n = ::write(fd, text.data() + done, text.size() - done);
+    if (n < 0) {
+      if (errno == EINTR) continue;
+      throw io_error(path, "cannot write");
+    }
+    done += size_t(n);
+  }
+}
+
+void fsync_folder_of(const std::string& path) {
+  std::string dir = std::filesystem::path(path).parent_path().string();
+  if (dir.empty()) dir = ".";
+  int fd = ::open(dir.c_str(), O_RDONLY | O_DIRECTORY);
+  if (fd >= 0) {
+    ::fsync(fd);
+    ::close(fd);
+  }
+}
+
+// Later records with the same id replace earlier ones; order of first appearance is kept.
+std::vector<json> dedupe(const std::vector<json>& records) {
+  std::map<std::string, size_t> where;
+  std::vector<json> out;
+  for (const json& r : records) {
+    std::string id = r.value("id", "");
+    auto it = where.find(id);
+    if (it == where.end()) {
+      where[id] = out.size();
+      out.push_back(r);
+    } else {
+      out[it->second] = r;
+    }
+  }
+  return out;
+}
+
+ResultsFile read_jsonl(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw std::runtime_error(path + ": cannot read");
+  ResultsFile file;
+  file.from_jsonl = true;
+  std::string line;
+  size_t number = 0;
+  std::vector<json> records;
+  while (std::getline(in, line)) {
+    ++number;
+    if (line.empty()) continue;
+    json j;
+    try {
+      j = json::parse(line);
+    } catch (const json::parse_error&) {
+      ++file.skipped_lines;  // a line cut short by a kill
+      continue;
+    }
+    if (number == 1) {
+      if (!j.is_object() || j.value("schema", "") != "raylab-results")
+        throw std::runtime_error(path + ": line 1 is not a raylab-results header");
+      file.header = j;
+      continue;
+    }
+    if (j.is_object() && j.contains("id"))
+      records.push_back(j);
+    else
+      ++file.skipped_lines;
+  }
+  if (file.header.is_null()) throw std::runtime_error(path + ": no header line");
+  file.records = dedupe(records);
+  return file;
+}
+
+ResultsFile read_document(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw std::runtime_error(path + ": cannot read");
+  json doc;
+  try {
+    doc = json::parse(in);
+  } catch (const json::parse_error& e) {
+    throw std::runtime_error(path + ": not valid JSON: " + e.what());
+  }
+  if (!doc.is_object() || doc.value("schema", "") != "raylab-results")
+    throw std::runtime_error(path + ": not a raylab-results document");
+  ResultsFile file;
+  file.complete = doc.value("complete", false);
+  if (doc.contains("records") && doc["records"].is_array())
+    file.records = dedupe(doc["records"].get<std::vector<json>>());
+  doc.erase("records");
+  doc.erase("complete");
+  file.header = doc;
+  return file;
+}
+
+// Error messages may carry bytes that are not UTF-8; replace them rather than lose the record.
+std::string dump_line(const json& j) {
+  return j.dump(-1, ' ', false, json::error_handler_t::replace) + "\n";
+}
+
+}  // namespace
+
+std::string jsonl_path_for(const std::string& results_path) {
+  return results_path + ".jsonl";
+}
+
+bool results_exist(const std::string& results_path) {
+  return std::filesystem::exists(results_path) ||
+         std::filesystem::exists(jsonl_path_for(results_path));
+}
+
+ResultsFile read_results(const std::string& results_path) {
+  std::string jsonl = jsonl_path_for(results_path);
+  if (std::filesystem::exists(jsonl)) return read_jsonl(jsonl);
+  return read_document(results_path);
+}
+
+void write_file_atomically(const std::string& path, const std::string& text) {
+  std::string tmp = path + ".tmp";
+  int fd = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
+  if (fd < 0) throw io_error(tmp, "cannot create");
+  try {
+    write_all(fd, text, tmp);
+  } catch (...) {
+    ::close(fd);
+    throw;
+  }
+  if (::fsync(fd) != 0 || ::close(fd) != 0) throw io_error(tmp, "cannot flush");
+  if (std::rename(tmp.c_str(), path.c_str()) != 0) throw io_error(path, "cannot rename onto");
+  fsync_folder_of(path);
+}
+
+ResultsWriter::ResultsWriter(std::string results_path, json header, std::vector<json> carried)
+    : results_path_(std::move(results_path)),
+      jsonl_path_(jsonl_path_for(results_path_)),
+      header_(std::move(header)),
+      records_(std::move(carried)) {
+  std::string parent = std::filesystem::path(results_path_).parent_path().string();
+  if (!parent.empty()) std::filesystem::create_directories(parent);
+  std::string text = dump_line(header_);
+  for (const json& r : records_) text += dump_line(r);
+  write_file_atomically(jsonl_path_, text);
+  fd_ = ::open(jsonl_path_.c_str(), O_WRONLY | O_APPEND);
+  if (fd_ < 0) throw io_error(jsonl_path_, "cannot open for appending");
+}
+
+ResultsWriter::~ResultsWriter() {
+  if (fd_ >= 0) ::close(fd_);
+}
+
+void ResultsWriter::append(const json& record) {
+  // One write() per line: a kill leaves whole lines and at most one cut-short last line.
+  write_all(fd_, dump_line(record), jsonl_path_);
+  if (::fsync(fd_) != 0) throw io_error(jsonl_path_, "cannot flush");
+  records_.push_back(record);
+}
+
+void ResultsWriter::finish(const json& environment_updates, bool complete) {
+  json doc = header_;
+  for (const auto& [key, value] : environment_updates.items()) doc["environment"][key] = value;
+  doc["complete"] = complete;
+  doc["records"] = dedupe(records_);
+  write_file_atomically(results_path_,
+                        doc.dump(2, ' ', false, json::error_handler_t::replace) + "\n");
+  if (fd_ >= 0) ::close(fd_);
+  fd_ = -1;
+  std::filesystem::remove(jsonl_path_);
+  fsync_folder_of(jsonl_path_);
+}
+
+}  // namespace raylab

@@ -1,0 +1,281 @@
+// `raylab run` end to end on the CPU variants: a small sweep, a run killed with SIGKILL and
+// resumed, a stop by SIGINT, and failing points that are recorded while the rest still run.
+#include <gtest/gtest.h>
+#include <signal.h>
+#include <spawn.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <fcntl.h>
+
+#include <chrono>
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <set>
+#include <sstream>
+#include <thread>
+
+#include "experiments/results_writer.h"
+
+extern char** environ;
+
+namespace raylab {
+namespace {
+
+namespace fs = std::filesystem;
+using nlohmann::json;
+
+const std::string kRaylab = RAYLAB_BINARY_DIR "/raylab";
+
+// 8 points: 2 variants x 2 sphere counts x 2 spp, tiny images.
+std::string tiny_spec(double min_time_s, const std::string& extra_variant = "",
+                      const std::string& extra_scene = "") {
+  std::string variants = "\"cpu-baseline\", \"cpu-omp\"";
+  if (!extra_variant.empty()) variants += ", \"" + extra_variant + "\"";
+  std::string scenes = R"({"generator": "paper-random", "name": "tiny", "spheres": [10, 20]})";
+  if (!extra_scene.empty()) scenes += ", " + extra_scene;
+  return R"({
+    "name": "tiny",
+    "scenes": [)" +
+         scenes + R"(],
+    "axes": {"variant": [)" +
+         variants + R"(], "resolution": "32x18", "spp": [1, 2], "depth": 3},
+    "repetitions": {"warmup_runs": 1, "min_runs": 2, "max_runs": 50, "min_time_s": )" +
+         std::to_string(min_time_s) + R"(, "target_rel_noise": 0.5, "max_time_s": 30},
+    "references": {"same_seed": true, "converged": {"spp": 8}}
+  })";
+}
+
+class RunTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    ASSERT_TRUE(fs::exists(kRaylab)) << kRaylab << " is not built";
+    dir_ = fs::temp_directory_path() /
+           ("raylab_run_" + std::to_string(::getpid()) + "_" +
+            ::testing::UnitTest::GetInstance()->current_test_info()->name());
+    fs::remove_all(dir_);
+    fs::create_directories(dir_);
+  }
+  void TearDown() override {
+    if (!HasFailure()) fs::remove_all(dir_);
+  }
+
+  std::string write_spec(const std::string& name, const std::string& text) {
+    std::string path = (dir_ / name).string();
+    std::ofstream(path) << text;
+    return path;
+  }
+
+  // Starts raylab with `args`, output to dir/log.txt.
+  pid_t start(std::vector<std::string> args) {
+    args.insert(args.begin(), kRaylab);
+    std::vector<char*> argv;
+    for (auto& a : args) argv.push_back(a.data());
+    argv.push_back(nullptr);
+    posix_spawn_file_actions_t actions;
+    posix_spawn_file_actions_init(&actions);
+    std::string log = (dir_ / "log.txt").string();
+    posix_spawn_file_actions_addopen(&actions, 1, log.c_str(), O_WRONLY | O_CREAT | O_APPEND, 0644);
+    posix_spawn_file_actions_adddup2(&actions, 1, 2);
+    pid_t pid = -1;
+    int rc = posix_spawn(&pid, kRaylab.c_str(), &actions, nullptr, argv.data(), environ);
+    posix_spawn_file_actions_destroy(&actions);
+    EXPECT_EQ(rc, 0);
+    return pid;
+  }
+
+  static int wait_exit(pid_t pid) {
+    int status = 0;
+    waitpid(pid, &status, 0);
+    if (WIFSIGNALED(status)) return 128 + WTERMSIG(status);
+    return WEXITSTATUS(status);
+  }
+
+  int run(const std::vector<std::string>& args) { return wait_exit(start(args)); }
+
+  std::string log() const {
+    std::ifstream in(dir_ / "log.txt");
+    std::stringstream s;
+    s << in.rdbuf();
+    return s.str();
+  }
+
+  static size_t count_lines(const std::string& path) {
+    std::ifstream in(path);
+    std::string line;
+    size_t n = 0;
+    while (std::getline(in, line)) n += line.empty() ? 0 : 1;
+    return n;
+  }
+
+  // Waits until the .jsonl has `lines` lines (header + records), or the process ended.
+  static bool wait_for_lines(const std::string& jsonl, size_t lines, pid_t pid) {
+    auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(120);
+    while (std::chrono::steady_clock::now() < deadline) {
+      if (count_lines(jsonl) >= lines) return true;
+      int status;
+      if (waitpid(pid, &status, WNOHANG) == pid) return false;
+      std::this_thread::sleep_for(std::chrono::milliseconds(2));
+    }
+    return false;
+  }
+
+  static std::multiset<std::string> ids(const std::vector<json>& records) {
+    std::multiset<std::string> out;
+    for (const json& r : records) out.insert(r["id"].get<std::string>());
+    return out;
+  }
+
+  fs::path dir_;
+};
+
+TEST_F(RunTest, SmallSweepEndToEnd) {
+  std::string spec = write_spec("tiny.json", tiny_spec(0));
+  std::string results = (dir_ / "out" / "tiny.json").string();
+  ASSERT_EQ(run({"run", spec, "-o", results}), 0) << log();
+  EXPECT_FALSE(fs::exists(jsonl_path_for(results)));
+  std::ifstream in(results);
+  json doc = json::parse(in);
+  EXPECT_EQ(doc["schema"], "raylab-results");
+  EXPECT_EQ(doc["schema_version"], 1);
+  EXPECT_EQ(doc["complete"], true);
+  EXPECT_EQ(doc["experiment"]["name"], "tiny");
+  EXPECT_EQ(doc["experiment"]["spec_sha256"].get<std::string>().size(), 64u);
+  EXPECT_TRUE(doc["environment"]["build"].contains("git_commit"));
+  EXPECT_TRUE(doc["environment"]["host"].contains("cpu_model"));
+  EXPECT_TRUE(doc["environment"]["clocks"].contains("throttled"));
+  ASSERT_EQ(doc["records"].size(), 8u);
+  for (const json& r : doc["records"]) {
+    SCOPED_TRACE(r["id"].get<std::string>());
+    EXPECT_EQ(r["status"], "ok") << r["error"];
+    EXPECT_EQ(r["device"], "cpu");
+    EXPECT_EQ(r["params"]["width"], 32);
+    const json& t = r["timing"];
+    EXPECT_EQ(t["warmup_runs"], 1);
+    EXPECT_GE(t["runs"].get<int>(), 2);
+    EXPECT_EQ(t["wall_ms"].size(), t["runs"].get<size_t>());
+    for (const char* k : {"median", "mean", "min", "max", "stddev", "rel_noise"})
+      EXPECT_TRUE(t["wall_ms_stats"][k].is_number()) << k;
+    EXPECT_GT(r["rays"].get<double>(), 32 * 18);
+    EXPECT_GT(r["rays_per_second"].get<double>(), 0);
+    EXPECT_EQ(r["metrics"]["status"], "not requested");
+    // Same random numbers as the double-precision reference: float rounding only.
+    ASSERT_TRUE(r["error_vs_same_seed"].is_object());
+    EXPECT_LT(r["error_vs_same_seed"]["rmse"].get<double>(), 1e-3);
+    EXPECT_EQ(r["error_vs_same_seed"]["nan_or_inf"], 0);
+    ASSERT_TRUE(r["error_vs_converged"].is_object());
+    EXPECT_GT(r["error_vs_converged"]["rmse"].get<double>(),
+              r["error_vs_same_seed"]["rmse"].get<double>());
+  }
+  // References are cached beside the results: 2 scenes x (2 same-seed + 1 converged).
+  size_t cached = 0;
+  for (const auto& e : fs::directory_iterator(dir_ / "out" / "tiny.refs"))
+    cached += e.path().extension() == ".pfm";
+  EXPECT_EQ(cached, 6u);
+}
+
+TEST_F(RunTest, KilledWithSigkillThenResumedGivesTheSameRecords) {
+  // Slow enough per point (min_time_s) that the kill lands mid-sweep.
+  std::string spec = write_spec("tiny.json", tiny_spec(0.25));
+  std::string whole = (dir_ / "whole.json").string();
+  ASSERT_EQ(run({"run", spec, "-o", whole}), 0) << log();
+  std::vector<json> expected = read_results(whole).records;
+  ASSERT_EQ(expected.size(), 8u);
+
+  std::string results = (dir_ / "killed.json").string();
+  pid_t pid = start({"run", spec, "-o", results});
+  ASSERT_TRUE(wait_for_lines(jsonl_path_for(results), 1 + 3, pid)) << log();
+  ::kill(pid, SIGKILL);
+  EXPECT_EQ(wait_exit(pid), 128 + SIGKILL);
+
+  // Whatever moment the kill hit, the file reads.
+  ResultsFile partial = read_results(results);
+  EXPECT_TRUE(partial.from_jsonl);
+  ASSERT_GE(partial.records.size(), 3u);
+  ASSERT_LT(partial.records.size(), 8u);
+  std::map<std::string, json> before;
+  for (const json& r : partial.records) before[r["id"]] = r;
+
+  ASSERT_EQ(run({"run", spec, "-o", results, "--resume"}), 0) << log();
+  ResultsFile done = read_results(results);
+  EXPECT_FALSE(done.from_jsonl);
+  EXPECT_TRUE(done.complete);
+  std::multiset<std::string> got = ids(done.records);
+  EXPECT_EQ(got, ids(expected));
+  for (const std::string& id : got) EXPECT_EQ(got.count(id), 1u) << id;
+  // The points recorded before the kill were kept as they were, not run again.
+  for (const json& r : done.records)
+    if (before.count(r["id"])) EXPECT_EQ(r, before[r["id"]]) << r["id"];
+  EXPECT_EQ(done.header["environment"]["resumed"].size(), 1u);
+
+  // Resuming a finished run runs nothing.
+  ASSERT_EQ(run({"run", spec, "-o", results, "--resume"}), 0) << log();
+  EXPECT_EQ(read_results(results).records, done.records);
+}
+
+TEST_F(RunTest, SigintStopsCleanlyAndResumes) {
+  std::string spec = write_spec("tiny.json", tiny_spec(0.25));
+  std::string results = (dir_ / "r.json").string();
+  pid_t pid = start({"run", spec, "-o", results});
+  ASSERT_TRUE(wait_for_lines(jsonl_path_for(results), 1 + 2, pid)) << log();
+  ::kill(pid, SIGINT);
+  EXPECT_EQ(wait_exit(pid), 130) << log();
+  ResultsFile stopped = read_results(results);
+  EXPECT_FALSE(stopped.from_jsonl);  // closed into the document
+  EXPECT_FALSE(stopped.complete);
+  EXPECT_LT(stopped.records.size(), 8u);
+  ASSERT_EQ(run({"run", spec, "-o", results, "--resume"}), 0) << log();
+  ResultsFile done = read_results(results);
+  EXPECT_TRUE(done.complete);
+  EXPECT_EQ(done.records.size(), 8u);
+}
+
+TEST_F(RunTest, FailingPointsAreRecordedAndTheRestRun) {
+  std::string spec =
+      write_spec("tiny.json", tiny_spec(0, "no-such-variant", R"({"file": "missing-scene.json"})"));
+  std::string results = (dir_ / "f.json").string();
+  ASSERT_EQ(run({"run", spec, "-o", results}), 0) << log();
+  ResultsFile f = read_results(results);
+  // generated: 2 spheres x 3 variants x 2 spp; file scene: 3 variants x 2 spp.
+  ASSERT_EQ(f.records.size(), 12u + 6u);
+  size_t ok = 0;
+  for (const json& r : f.records) {
+    SCOPED_TRACE(r["id"].get<std::string>());
+    if (r["status"] == "ok") {
+      ++ok;
+      continue;
+    }
+    EXPECT_EQ(r["status"], "failed");
+    ASSERT_TRUE(r["error"].is_string());
+    std::string error = r["error"];
+    if (r["params"]["variant"] == "no-such-variant")
+      EXPECT_NE(error.find("unknown variant 'no-such-variant'"), std::string::npos) << error;
+    else
+      EXPECT_NE(error.find("scene missing-scene: "), std::string::npos) << error;
+  }
+  EXPECT_EQ(ok, 8u);
+}
+
+TEST_F(RunTest, RefusesToOverwriteWithoutResumeOrForce) {
+  std::string spec = write_spec("tiny.json", tiny_spec(0));
+  std::string results = (dir_ / "r.json").string();
+  ASSERT_EQ(run({"run", spec, "-o", results, "--only", "spheres=10;variant=cpu-omp"}), 0) << log();
+  EXPECT_EQ(read_results(results).records.size(), 2u);
+  EXPECT_EQ(run({"run", spec, "-o", results}), 2);
+  ASSERT_EQ(run({"run", spec, "-o", results, "--force", "--only", "spp=2"}), 0) << log();
+  EXPECT_EQ(read_results(results).records.size(), 4u);
+}
+
+TEST_F(RunTest, DryRunListsPointsAndBadSpecsExitWithUsageError) {
+  std::string spec = write_spec("tiny.json", tiny_spec(0));
+  ASSERT_EQ(run({"run", spec, "--dry-run"}), 0) << log();
+  EXPECT_NE(log().find("8 points"), std::string::npos) << log();
+  EXPECT_NE(log().find("estimated time"), std::string::npos) << log();
+  std::string bad = write_spec("bad.json", R"({"name": "bad", "scenes": [], "axes": {}})");
+  EXPECT_EQ(run({"run", bad, "-o", (dir_ / "x.json").string()}), 2);
+  EXPECT_NE(log().find("bad.json: scenes: empty list"), std::string::npos) << log();
+}
+
+}  // namespace
+}  // namespace raylab
