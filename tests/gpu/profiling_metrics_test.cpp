@@ -20,9 +20,9 @@
 namespace raylab {
 namespace {
 
-#define REQUIRE_GPU()                                                          \
-  do {                                                                         \
-    GpuInventory gpus = query_gpus();                                          \
+#define REQUIRE_GPU()                                                                 \
+  do {                                                                                \
+    GpuInventory gpus = query_gpus();                                                 \
     if (gpus.devices.empty()) GTEST_SKIP() << "no CUDA device: " << gpus.reason_none; \
   } while (0)
 
@@ -64,7 +64,8 @@ Profiled profile_variant(const std::string& name, const std::vector<std::string>
   Image image;
   renderer->render(image);  // warm-up outside the metrics pass
   p.result = collect_gpu_metrics(metrics, [&] { renderer->render(image); });
-  if (p.result.status != "ok" && p.result.reason.find("INSUFFICIENT_PRIVILEGES") != std::string::npos)
+  if (p.result.status != "ok" &&
+      p.result.reason.find("INSUFFICIENT_PRIVILEGES") != std::string::npos)
     p.skip = "profiling not permitted here: " + p.result.reason;
   return p;
 }
@@ -76,10 +77,10 @@ const Profiled& profiled_all(const std::string& name) {
   return it->second;
 }
 
-#define PROFILE_OR_SKIP(var, name)                    \
-  REQUIRE_GPU();                                      \
-  const Profiled& var = profiled_all(name);           \
-  if (!var.skip.empty()) GTEST_SKIP() << var.skip;    \
+#define PROFILE_OR_SKIP(var, name)                 \
+  REQUIRE_GPU();                                   \
+  const Profiled& var = profiled_all(name);        \
+  if (!var.skip.empty()) GTEST_SKIP() << var.skip; \
   ASSERT_EQ(var.result.status, "ok") << var.result.reason
 
 class PaperVariant : public ::testing::TestWithParam<std::string> {};

@@ -1,0 +1,132 @@
+// The numerically hard cases of docs/model.md, each a scene in scenes/hard/: they must render
+// without NaN, acne or leaks, and match the fp64 reference.
+#include <gtest/gtest.h>
+
+#include "tests/support/render_helpers.h"
+
+namespace raylab {
+namespace {
+
+using testing::count_non_finite;
+using testing::images_agree;
+using testing::render_with;
+using testing::scene_path;
+using testing::small_settings;
+
+Scene hard_scene(const std::string& name) {
+  return load_scene_file(scene_path("hard/" + name + ".json"));
+}
+
+Scene without_sphere(Scene scene, size_t index) {
+  scene.spheres.erase(scene.spheres.begin() + long(index));
+  scene.sphere_material.erase(scene.sphere_material.begin() + long(index));
+  return scene;
+}
+
+float luminance(const Vec3f& c) {
+  return 0.2126f * c.x + 0.7152f * c.y + 0.0722f * c.z;
+}
+
+class HardCase : public ::testing::TestWithParam<const char*> {};
+
+TEST_P(HardCase, NoNanAndMatchesReference) {
+  const Scene scene = hard_scene(GetParam());
+  const RenderSettings s = small_settings(160, 90, 1, 8);
+  const Image reference = render_with("reference", scene, s);
+  const Image image = render_with("cpu-baseline", scene, s);
+  EXPECT_EQ(count_non_finite(reference), 0u);
+  EXPECT_EQ(count_non_finite(image), 0u);
+  // Far from the origin the float inputs are coarse (a step of 1/128 at 65536) and the float
+  // arithmetic on them is too; the reference computes on the same inputs in double.
+  const bool far = std::string(GetParam()) == "far-from-origin";
+  EXPECT_TRUE(far ? images_agree(image, reference, {.mean_abs = 5e-4, .differing_fraction = 0.01})
+                  : images_agree(image, reference));
+}
+
+INSTANTIATE_TEST_SUITE_P(Scenes, HardCase,
+                         ::testing::Values("glass-sphere", "total-internal-reflection",
+                                           "occluder-behind-light", "camera-inside-sphere",
+                                           "grazing-ground", "far-from-origin", "near-origin",
+                                           "tiny-spheres", "shared-edges"),
+                         [](const auto& info) {
+                           std::string name = info.param;
+                           for (char& c : name)
+                             if (c == '-') c = '_';
+                           return name;
+                         });
+
+TEST(HardCases, OccluderBehindTheLightCastsNoShadow) {
+  const Scene scene = hard_scene("occluder-behind-light");
+  const RenderSettings s = small_settings(160, 90);
+  // Sphere 2 is the occluder above the light, outside the view: with or without it, the image
+  // must be the same to the bit.
+  const ImageError e = compare_images(render_with("cpu-baseline", scene, s),
+                                      render_with("cpu-baseline", without_sphere(scene, 2), s));
+  EXPECT_EQ(e.max_abs, 0.0);
+}
+
+TEST(HardCases, CameraInsideASphereSeesItsInside) {
+  const Image image =
+      render_with("cpu-baseline", hard_scene("camera-inside-sphere"), small_settings(80, 45));
+  for (size_t i = 0; i < image.pixels.size(); ++i)
+    ASSERT_GT(luminance(image.pixels[i]), 0.0f) << "pixel " << i << " shows the background";
+}
+
+TEST(HardCases, GrazingGroundHasNoAcne) {
+  // Without its one sphere the ground has nothing to be shadowed by: every ground pixel must
+  // be lit (ambient alone is 0.02; lit is above 0.3).
+  const Scene scene = without_sphere(hard_scene("grazing-ground"), 1);
+  const Image image = render_with("cpu-baseline", scene, small_settings(320, 180));
+  uint64_t ground = 0, dark = 0;
+  for (const Vec3f& p : image.pixels) {
+    if (luminance(p) == 0.0f) continue;  // sky
+    ++ground;
+    if (luminance(p) < 0.1f) ++dark;
+  }
+  EXPECT_GT(ground, image.pixels.size() / 3);
+  EXPECT_EQ(dark, 0u) << dark << " of " << ground << " ground pixels are in shadow (acne)";
+}
+
+TEST(HardCases, FarFromOriginLooksLikeNearOrigin) {
+  const RenderSettings s = small_settings(160, 90);
+  const Image far = render_with("cpu-baseline", hard_scene("far-from-origin"), s);
+  const Image near = render_with("cpu-baseline", hard_scene("near-origin"), s);
+  // At 65536 a float steps by 1/128, so silhouettes may move by a pixel; shading may not.
+  EXPECT_TRUE(images_agree(far, near, {.mean_abs = 5e-3, .differing_fraction = 0.03}));
+}
+
+TEST(HardCases, SharedTriangleEdgesDoNotLeak) {
+  const Image image =
+      render_with("cpu-baseline", hard_scene("shared-edges"), small_settings(400, 225));
+  auto is_background = [](const Vec3f& p) { return p.x == 1.0f && p.y == 0.0f && p.z == 0.0f; };
+  uint64_t leaks = 0;
+  for (uint32_t y = 0; y < image.height; ++y) {
+    int first = -1, last = -1;
+    for (uint32_t x = 0; x < image.width; ++x)
+      if (!is_background(image.at(x, y))) {
+        if (first < 0) first = int(x);
+        last = int(x);
+      }
+    for (int x = first + 1; x < last; ++x)
+      if (is_background(image.at(uint32_t(x), y))) ++leaks;
+  }
+  EXPECT_EQ(leaks, 0u) << "camera rays slipped between triangles";
+}
+
+TEST(HardCases, TinySpheresAreLitNotSelfShadowed) {
+  const Scene scene = hard_scene("tiny-spheres");
+  const Image image = render_with("cpu-baseline", scene, small_settings(160, 90));
+  // The light sits at the camera: every visible point of a tiny sphere faces it, so it must be
+  // brighter than ambient alone (0.2 * 0.8 * 0.2 = 0.032 in red).
+  uint64_t sphere_pixels = 0, unlit = 0;
+  for (const Vec3f& p : image.pixels) {
+    if (p.x <= p.y * 1.5f) continue;  // the grey backdrop
+    ++sphere_pixels;
+    if (p.x < 0.05f) ++unlit;
+  }
+  EXPECT_GT(sphere_pixels, 100u);
+  EXPECT_EQ(unlit, 0u) << unlit << " of " << sphere_pixels << " in self-shadow";
+}
+
+}  // namespace
+}  // namespace raylab

@@ -1,0 +1,108 @@
+// The paper's CUDA variants against cpu-baseline: same scene, same seed, same random numbers,
+// so the images agree up to float rounding (FMA contraction and the fp64 leaks included).
+#include <gtest/gtest.h>
+
+#include "renderers/scene/generator.h"
+#include "tests/support/gpu.h"
+#include "tests/support/render_helpers.h"
+
+namespace raylab {
+namespace {
+
+using testing::count_non_finite;
+using testing::images_agree;
+using testing::render_with;
+using testing::scene_path;
+using testing::small_settings;
+
+struct Case {
+  const char* variant;
+  const char* scene;  // file under scenes/, or "benchmark" for the generated paper scene
+  uint32_t depth, spp;
+};
+
+Scene load(const std::string& name) {
+  if (name == "benchmark") return generate_paper_scene(1000, 1);
+  return load_scene_file(scene_path(name));
+}
+
+class CudaAgreement : public ::testing::TestWithParam<Case> {};
+
+TEST_P(CudaAgreement, MatchesCpuBaseline) {
+  RAYLAB_SKIP_WITHOUT_GPU();
+  const Case c = GetParam();
+  const Scene scene = load(c.scene);
+  const RenderSettings s = small_settings(160, 90, c.spp, c.depth);
+  RenderStats stats;
+  const Image gpu = render_with(c.variant, scene, s, &stats);
+  const Image cpu = render_with("cpu-baseline", scene, s);
+  EXPECT_EQ(count_non_finite(gpu), 0u);
+  EXPECT_TRUE(images_agree(gpu, cpu));
+  EXPECT_GT(stats.kernel_ms, 0.0);
+  EXPECT_GT(stats.rays, uint64_t(160 * 90));
+}
+
+std::vector<Case> cases() {
+  std::vector<Case> list;
+  for (const char* v : {"cuda-baseline", "cuda-fixed", "cuda-iterative", "cuda-shared"}) {
+    list.push_back({v, "paper-figure1.json", 3, 1});
+    list.push_back({v, "benchmark", 5, 2});
+    list.push_back({v, "obj-tetra.json", 5, 1});
+    for (const char* hard : {"hard/glass-sphere.json", "hard/total-internal-reflection.json",
+                             "hard/camera-inside-sphere.json", "hard/grazing-ground.json",
+                             "hard/tiny-spheres.json", "hard/shared-edges.json"})
+      list.push_back({v, hard, 6, 1});
+  }
+  return list;
+}
+
+INSTANTIATE_TEST_SUITE_P(PaperVariants, CudaAgreement, ::testing::ValuesIn(cases()),
+                         [](const auto& info) {
+                           std::string name =
+                               std::string(info.param.variant) + "_" + info.param.scene;
+                           for (char& ch : name)
+                             if (!std::isalnum(static_cast<unsigned char>(ch))) ch = '_';
+                           return name;
+                         });
+
+TEST(CudaVariants, RecursiveVariantsMatchEachOtherClosely) {
+  RAYLAB_SKIP_WITHOUT_GPU();
+  const Scene scene = load_scene_file(scene_path("paper-figure1.json"));
+  const RenderSettings s = small_settings(160, 90, 1, 3);
+  const Image fixed = render_with("cuda-fixed", scene, s);
+  EXPECT_TRUE(images_agree(render_with("cuda-iterative", scene, s), fixed));
+  EXPECT_TRUE(images_agree(render_with("cuda-shared", scene, s), fixed));
+}
+
+TEST(CudaVariants, IterativeRefusesDepthItWasNotCompiledFor) {
+  RAYLAB_SKIP_WITHOUT_GPU();
+  const Scene scene = load_scene_file(scene_path("paper-figure1.json"));
+  try {
+    render_with("cuda-iterative", scene, small_settings(16, 16, 1, 11));
+    FAIL() << "expected a refusal";
+  } catch (const UnsupportedScene& e) {
+    EXPECT_NE(std::string(e.what()).find("depth"), std::string::npos) << e.what();
+  }
+}
+
+TEST(CudaVariants, SharedRefusesASceneLargerThanSharedMemoryWithTheSizes) {
+  RAYLAB_SKIP_WITHOUT_GPU();
+  const Scene scene = generate_paper_scene(5000, 1);  // 5000 x (16 + 4 + 64) B > 227 KiB
+  try {
+    render_with("cuda-shared", scene, small_settings(16, 16, 1, 2));
+    FAIL() << "expected a refusal";
+  } catch (const UnsupportedScene& e) {
+    EXPECT_NE(std::string(e.what()).find("bytes of shared memory"), std::string::npos) << e.what();
+  }
+}
+
+TEST(CudaVariants, DeepRecursionWorksOrFailsClearly) {
+  RAYLAB_SKIP_WITHOUT_GPU();
+  const Scene scene = load_scene_file(scene_path("hard/glass-sphere.json"));
+  const RenderSettings s = small_settings(64, 36, 1, 16);
+  const Image gpu = render_with("cuda-fixed", scene, s);
+  EXPECT_TRUE(images_agree(gpu, render_with("cpu-baseline", scene, s)));
+}
+
+}  // namespace
+}  // namespace raylab

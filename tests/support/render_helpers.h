@@ -1,0 +1,68 @@
+// Rendering helpers for tests: one call from a variant name and a scene to an image.
+#pragma once
+
+#include <cmath>
+#include <string>
+
+#include "renderers/core/image_compare.h"
+#include "renderers/registry.h"
+#include "renderers/scene/scene_json.h"
+
+namespace raylab::testing {
+
+inline std::string scene_path(const std::string& relative) {
+  return std::string(RAYLAB_SOURCE_DIR) + "/scenes/" + relative;
+}
+
+inline RenderSettings small_settings(uint32_t width, uint32_t height, uint32_t spp = 1,
+                                     uint32_t depth = 5, uint64_t seed = 7) {
+  RenderSettings s;
+  s.width = width;
+  s.height = height;
+  s.spp = spp;
+  s.max_depth = depth;
+  s.seed = seed;
+  return s;
+}
+
+inline Image render_with(const std::string& variant, const Scene& scene,
+                         const RenderSettings& settings, RenderStats* stats = nullptr) {
+  const VariantInfo& info = Registry::instance().get(variant);
+  check_supported(info, scene, settings);
+  auto renderer = info.create();
+  renderer->prepare(scene, settings);
+  Image image;
+  RenderStats s = renderer->render(image);
+  if (stats) *stats = s;
+  return image;
+}
+
+inline uint64_t count_non_finite(const Image& image) {
+  uint64_t n = 0;
+  for (const Vec3f& p : image.pixels)
+    if (!std::isfinite(p.x) || !std::isfinite(p.y) || !std::isfinite(p.z)) ++n;
+  return n;
+}
+
+// The agreement every float variant must reach against another float variant or the fp64
+// reference (docs/model.md, "Agreement between variants"): float rounding moves a pixel by far
+// less than one 8-bit step, and the rare pixels where it flips a discrete decision (a shadow
+// ray grazing an occluder's silhouette, a glossy ray that crosses the surface) stay rare.
+struct Tolerance {
+  double mean_abs = 5e-5;
+  double differing_fraction = 3e-3;  // pixels off by more than 1/255 in any channel
+};
+
+inline ::testing::AssertionResult images_agree(const Image& test, const Image& reference,
+                                               Tolerance tol = {}) {
+  const ImageError e = compare_images(test, reference);
+  if (e.nan_or_inf == 0 && e.mean_abs <= tol.mean_abs &&
+      e.differing_fraction <= tol.differing_fraction)
+    return ::testing::AssertionSuccess();
+  return ::testing::AssertionFailure()
+         << "mean abs " << e.mean_abs << " (limit " << tol.mean_abs << "), differing pixels "
+         << e.differing_fraction * 100 << "% (limit " << tol.differing_fraction * 100
+         << "%), max abs " << e.max_abs << ", rmse " << e.rmse << ", NaN/Inf " << e.nan_or_inf;
+}
+
+}  // namespace raylab::testing
