@@ -30,7 +30,15 @@ struct ProfileOptions {
   std::string metrics = "paper";
   std::string json_file;
   bool list_metrics = false;
+  int timing_runs = 0;  // pairs of runs without and with the Activity API, to show its overhead
 };
+
+double median(std::vector<double> v) {
+  if (v.empty()) return 0;
+  std::sort(v.begin(), v.end());
+  size_t n = v.size();
+  return n % 2 ? v[n / 2] : (v[n / 2 - 1] + v[n / 2]) / 2;
+}
 
 void list_metrics() {
   std::printf("%-34s %-18s %s\n", "metric", "unit", "description");
@@ -102,8 +110,11 @@ void write_json(const std::string& path, const nlohmann::json& j) {
 }
 
 nlohmann::json settings_json(const RenderSettings& s) {
-  return {{"width", s.width}, {"height", s.height}, {"spp", s.spp},
-          {"depth", s.max_depth}, {"seed", s.seed}};
+  return {{"width", s.width},
+          {"height", s.height},
+          {"spp", s.spp},
+          {"depth", s.max_depth},
+          {"seed", s.seed}};
 }
 
 void run_cpu(const ProfileOptions& o, const VariantInfo& info, Renderer& renderer,
@@ -111,9 +122,8 @@ void run_cpu(const ProfileOptions& o, const VariantInfo& info, Renderer& rendere
   Image image;
   // The variant's own NVTX ranges (prepare, render) mark the work.
   CpuCounters c = measure_cpu([&] { renderer.render(image); });
-  std::printf("%s on %s, %ux%u, %u spp, depth %u (CPU)\n", info.name.c_str(),
-              o.scene_file.c_str(), image.width, image.height, o.settings.spp,
-              o.settings.max_depth);
+  std::printf("%s on %s, %ux%u, %u spp, depth %u (CPU)\n", info.name.c_str(), o.scene_file.c_str(),
+              image.width, image.height, o.settings.spp, o.settings.max_depth);
   std::printf("  wall time        %.3f ms\n", c.wall_ms);
   std::printf("  CPU time         %.3f ms (%.2f cores busy)\n", c.cpu_time_ms,
               c.wall_ms > 0 ? c.cpu_time_ms / c.wall_ms : 0.0);
@@ -132,11 +142,52 @@ void run_cpu(const ProfileOptions& o, const VariantInfo& info, Renderer& rendere
 
 void run_gpu(const ProfileOptions& o, const VariantInfo& info, Renderer& renderer,
              nlohmann::json& doc) {
-  const std::vector<std::string> metrics = expand_metric_list(o.metrics);
+  // "none": just render (warm-up + one frame), e.g. under ncu, which must not meet our CUPTI.
+  const bool no_metrics = o.metrics == "none";
+  const std::vector<std::string> metrics =
+      no_metrics ? std::vector<std::string>{} : expand_metric_list(o.metrics);
   Image image;
   {
     // Warm-up: module load and first-touch costs stay out of the traced run.
     renderer.render(image);
+  }
+  if (o.timing_runs > 0) {
+    // Alternating runs without and with the Activity API; the trace is set up and torn down
+    // outside the timed render() call, as in an experiment.
+    std::vector<double> plain_ms, traced_ms, plain_kernel_ms, traced_kernel_ms;
+    std::string reason;
+    for (int i = 0; i < o.timing_runs; ++i) {
+      RenderStats plain = renderer.render(image);
+      plain_ms.push_back(plain.render_ms);
+      if (plain.kernel_ms >= 0) plain_kernel_ms.push_back(plain.kernel_ms);
+      ActivityTrace trace;
+      if (!trace.available()) reason = trace.reason();
+      RenderStats traced = renderer.render(image);
+      traced_ms.push_back(traced.render_ms);
+      if (traced.kernel_ms >= 0) traced_kernel_ms.push_back(traced.kernel_ms);
+      trace.kernels();
+      trace.memcpys();
+    }
+    const double p = median(plain_ms), t = median(traced_ms);
+    doc["timing"] = {{"runs", o.timing_runs},
+                     {"wall_ms_without_trace", plain_ms},
+                     {"wall_ms_with_trace", traced_ms},
+                     {"median_ms_without_trace", p},
+                     {"median_ms_with_trace", t},
+                     {"trace_overhead_pct", p > 0 ? (t - p) / p * 100 : 0.0},
+                     {"median_kernel_ms_without_trace", median(plain_kernel_ms)},
+                     {"median_kernel_ms_with_trace", median(traced_kernel_ms)}};
+    if (!reason.empty()) doc["timing"]["trace_reason"] = reason;
+    std::printf("timed runs: median %.3f ms without the Activity API, %.3f ms with it (%+.2f%%)\n",
+                p, t, p > 0 ? (t - p) / p * 100 : 0.0);
+  }
+  if (no_metrics) {
+    RenderStats stats = renderer.render(image);
+    doc["render_ms"] = stats.render_ms;
+    if (stats.kernel_ms >= 0) doc["kernel_ms"] = stats.kernel_ms;
+    std::printf("%s: rendered %ux%u in %.3f ms (no metrics asked for)\n", info.name.c_str(),
+                image.width, image.height, stats.render_ms);
+    return;
   }
   // Timed run under the Activity API only; the metrics pass below replays kernels, so its
   // durations would mean nothing.
@@ -149,11 +200,13 @@ void run_gpu(const ProfileOptions& o, const VariantInfo& info, Renderer& rendere
     if (stats.kernel_ms >= 0) doc["kernel_ms"] = stats.kernel_ms;
     if (trace.available()) {
       for (const KernelRecord& k : trace.kernels())
-        timed.push_back({{"name", k.name}, {"range", k.range},
-                         {"duration_ms", (k.end_ns - k.start_ns) / 1e6}});
+        timed.push_back(
+            {{"name", k.name}, {"range", k.range}, {"duration_ms", (k.end_ns - k.start_ns) / 1e6}});
       nlohmann::json copies = nlohmann::json::array();
       for (const MemcpyRecord& m : trace.memcpys())
-        copies.push_back({{"kind", m.kind}, {"bytes", m.bytes}, {"range", m.range},
+        copies.push_back({{"kind", m.kind},
+                          {"bytes", m.bytes},
+                          {"range", m.range},
                           {"duration_ms", (m.end_ns - m.start_ns) / 1e6}});
       doc["memcpys"] = copies;
     } else {
@@ -175,11 +228,11 @@ void run_gpu(const ProfileOptions& o, const VariantInfo& info, Renderer& rendere
     throw std::runtime_error("GPU metrics unavailable: " + result.reason);
   }
 
-  std::printf("%s on %s, %ux%u, %u spp, depth %u: %zu kernel launches, %d passes, metrics "
-              "pass %.1f ms\n",
-              info.name.c_str(), o.scene_file.c_str(), image.width, image.height,
-              o.settings.spp, o.settings.max_depth, result.kernels.size(), result.passes,
-              result.collection_ms);
+  std::printf(
+      "%s on %s, %ux%u, %u spp, depth %u: %zu kernel launches, %d passes, metrics "
+      "pass %.1f ms\n",
+      info.name.c_str(), o.scene_file.c_str(), image.width, image.height, o.settings.spp,
+      o.settings.max_depth, result.kernels.size(), result.passes, result.collection_ms);
   if (!result.reason.empty()) std::printf("note: %s\n", result.reason.c_str());
   // One table per kernel (launches of the same kernel aggregated), then the whole frame.
   std::vector<std::string> kernel_order;
@@ -189,7 +242,8 @@ void run_gpu(const ProfileOptions& o, const VariantInfo& info, Renderer& rendere
     by_name[k.name].push_back(k);
   }
   std::map<std::string, double> timed_ms;
-  for (const auto& t : timed) timed_ms[t["name"].get<std::string>()] += t["duration_ms"].get<double>();
+  for (const auto& t : timed)
+    timed_ms[t["name"].get<std::string>()] += t["duration_ms"].get<double>();
   for (const std::string& name : kernel_order) {
     const auto& launches = by_name[name];
     std::string title = "kernel " + name + " (" + std::to_string(launches.size()) +
@@ -208,6 +262,20 @@ void run_gpu(const ProfileOptions& o, const VariantInfo& info, Renderer& rendere
 void run_profile(const ProfileOptions& o, bool metrics_given) {
   if (o.list_metrics) {
     list_metrics();
+    if (!o.json_file.empty()) {
+      nlohmann::json catalog = nlohmann::json::array();
+      for (const CatalogMetric& m : metric_catalog())
+        catalog.push_back({{"name", m.name},
+                           {"description", m.description},
+                           {"unit", m.unit},
+                           {"hw_metrics", m.hw_metrics},
+                           {"formula", m.formula},
+                           {"is_percentage", m.is_percentage},
+                           {"min_value", m.min_value},
+                           {"max_value", std::isfinite(m.max_value) ? nlohmann::json(m.max_value)
+                                                                    : nlohmann::json("inf")}});
+      write_json(o.json_file, {{"catalog", catalog}, {"paper", expand_metric_list("paper")}});
+    }
     return;
   }
   if (o.scene_file.empty()) throw UsageError("--scene FILE is required (or --list-metrics)");
@@ -226,7 +294,7 @@ void run_profile(const ProfileOptions& o, bool metrics_given) {
     throw std::runtime_error("variant " + o.variant +
                              " runs on the CPU: GPU metrics do not apply (run without --metrics "
                              "for its CPU counters)");
-  if (cuda) {
+  if (cuda && o.metrics != "none") {
     try {
       expand_metric_list(o.metrics);
     } catch (const std::invalid_argument& e) {
@@ -248,8 +316,8 @@ void run_profile(const ProfileOptions& o, bool metrics_given) {
   std::unique_ptr<Renderer> renderer = info->create();
   {
     NvtxRange range(point_range_name(o.variant, {{"spp", std::to_string(o.settings.spp)},
-                                                {"depth", std::to_string(o.settings.max_depth)},
-                                                {"seed", std::to_string(o.settings.seed)}}));
+                                                 {"depth", std::to_string(o.settings.max_depth)},
+                                                 {"seed", std::to_string(o.settings.seed)}}));
     renderer->prepare(scene, o.settings);
     nlohmann::json doc = {{"schema", "raylab-profile"},
                           {"schema_version", 1},
@@ -267,28 +335,32 @@ void run_profile(const ProfileOptions& o, bool metrics_given) {
   std::fflush(stdout);
 }
 
-const CommandRegistrar kProfile{50, [](CLI::App& app) {
-  auto* cmd = app.add_subcommand(
-      "profile",
-      "Profile one variant on one scene: the paper's GPU metrics per kernel (CUPTI), or CPU "
-      "time, memory and hardware counters for a CPU variant");
-  auto o = std::make_shared<ProfileOptions>();
-  cmd->add_option("--scene", o->scene_file, "Scene file (JSON)");
-  cmd->add_option("--variant", o->variant, "Variant name (see raylab info)");
-  cmd->add_option("--width", o->settings.width, "Image width (default: the scene camera's)");
-  cmd->add_option("--height", o->settings.height, "Image height (default: the scene camera's)");
-  cmd->add_option("--spp", o->settings.spp, "Samples per pixel")->capture_default_str();
-  cmd->add_option("--depth", o->settings.max_depth, "Maximum rays in a path")
-      ->capture_default_str();
-  cmd->add_option("--seed", o->settings.seed, "Random seed")->capture_default_str();
-  auto* metrics_opt =
-      cmd->add_option("--metrics", o->metrics,
-                      "paper | all | comma-separated catalog or hardware metric names")
+const CommandRegistrar kProfile{
+    50, [](CLI::App& app) {
+      auto* cmd = app.add_subcommand(
+          "profile",
+          "Profile one variant on one scene: the paper's GPU metrics per kernel (CUPTI), or CPU "
+          "time, memory and hardware counters for a CPU variant");
+      auto o = std::make_shared<ProfileOptions>();
+      cmd->add_option("--scene", o->scene_file, "Scene file (JSON)");
+      cmd->add_option("--variant", o->variant, "Variant name (see raylab info)");
+      cmd->add_option("--width", o->settings.width, "Image width (default: the scene camera's)");
+      cmd->add_option("--height", o->settings.height, "Image height (default: the scene camera's)");
+      cmd->add_option("--spp", o->settings.spp, "Samples per pixel")->capture_default_str();
+      cmd->add_option("--depth", o->settings.max_depth, "Maximum rays in a path")
           ->capture_default_str();
-  cmd->add_option("--json", o->json_file, "Also write the results as JSON to FILE");
-  cmd->add_flag("--list-metrics", o->list_metrics, "Print the metric catalog and exit");
-  cmd->callback([o, metrics_opt] { run_profile(*o, metrics_opt->count() > 0); });
-}};
+      cmd->add_option("--seed", o->settings.seed, "Random seed")->capture_default_str();
+      auto* metrics_opt =
+          cmd->add_option("--metrics", o->metrics,
+                          "paper | all | none | comma-separated catalog or hardware metric names")
+              ->capture_default_str();
+      cmd->add_option("--json", o->json_file, "Also write the results as JSON to FILE");
+      cmd->add_flag("--list-metrics", o->list_metrics,
+                    "Print the metric catalog and exit (with --json FILE: also as JSON)");
+      cmd->add_option("--timing-runs", o->timing_runs,
+                      "GPU: N renders without and N with the Activity API, to show its overhead");
+      cmd->callback([o, metrics_opt] { run_profile(*o, metrics_opt->count() > 0); });
+    }};
 
 }  // namespace
 }  // namespace raylab::cli

@@ -92,7 +92,8 @@ void CUPTIAPI complete_buffer(CUcontext, uint32_t, uint8_t* buffer, size_t, size
         case CUPTI_ACTIVITY_KIND_CONCURRENT_KERNEL:
         case CUPTI_ACTIVITY_KIND_KERNEL: {
           const auto* k = reinterpret_cast<const CUpti_ActivityKernel10*>(record);
-          g_state.kernels.push_back({k->name ? short_kernel_name(k->name) : "", k->start, k->end, k->correlationId});
+          g_state.kernels.push_back(
+              {k->name ? short_kernel_name(k->name) : "", k->start, k->end, k->correlationId});
           break;
         }
         case CUPTI_ACTIVITY_KIND_MEMCPY: {
@@ -135,17 +136,28 @@ void range_hook(const char* name_or_null) {
 
 std::string memcpy_kind(uint8_t kind) {
   switch (kind) {
-    case CUPTI_ACTIVITY_MEMCPY_KIND_HTOD: return "HtoD";
-    case CUPTI_ACTIVITY_MEMCPY_KIND_DTOH: return "DtoH";
-    case CUPTI_ACTIVITY_MEMCPY_KIND_HTOA: return "HtoA";
-    case CUPTI_ACTIVITY_MEMCPY_KIND_ATOH: return "AtoH";
-    case CUPTI_ACTIVITY_MEMCPY_KIND_ATOA: return "AtoA";
-    case CUPTI_ACTIVITY_MEMCPY_KIND_ATOD: return "AtoD";
-    case CUPTI_ACTIVITY_MEMCPY_KIND_DTOA: return "DtoA";
-    case CUPTI_ACTIVITY_MEMCPY_KIND_DTOD: return "DtoD";
-    case CUPTI_ACTIVITY_MEMCPY_KIND_HTOH: return "HtoH";
-    case CUPTI_ACTIVITY_MEMCPY_KIND_PTOP: return "PtoP";
-    default: return "unknown";
+    case CUPTI_ACTIVITY_MEMCPY_KIND_HTOD:
+      return "HtoD";
+    case CUPTI_ACTIVITY_MEMCPY_KIND_DTOH:
+      return "DtoH";
+    case CUPTI_ACTIVITY_MEMCPY_KIND_HTOA:
+      return "HtoA";
+    case CUPTI_ACTIVITY_MEMCPY_KIND_ATOH:
+      return "AtoH";
+    case CUPTI_ACTIVITY_MEMCPY_KIND_ATOA:
+      return "AtoA";
+    case CUPTI_ACTIVITY_MEMCPY_KIND_ATOD:
+      return "AtoD";
+    case CUPTI_ACTIVITY_MEMCPY_KIND_DTOA:
+      return "DtoA";
+    case CUPTI_ACTIVITY_MEMCPY_KIND_DTOD:
+      return "DtoD";
+    case CUPTI_ACTIVITY_MEMCPY_KIND_HTOH:
+      return "HtoH";
+    case CUPTI_ACTIVITY_MEMCPY_KIND_PTOP:
+      return "PtoP";
+    default:
+      return "unknown";
   }
 }
 
@@ -216,8 +228,12 @@ ActivityTrace::~ActivityTrace() {
   g_trace_in_use = false;
 }
 
-bool ActivityTrace::available() const { return available_; }
-std::string ActivityTrace::reason() const { return reason_; }
+bool ActivityTrace::available() const {
+  return available_;
+}
+std::string ActivityTrace::reason() const {
+  return reason_;
+}
 
 std::vector<KernelRecord> ActivityTrace::kernels() {
   std::vector<KernelRecord> out;
@@ -247,10 +263,18 @@ std::vector<MemcpyRecord> ActivityTrace::memcpys() {
 
 ActivityTrace::ActivityTrace() : reason_("raylab was built without CUPTI") {}
 ActivityTrace::~ActivityTrace() = default;
-bool ActivityTrace::available() const { return false; }
-std::string ActivityTrace::reason() const { return reason_; }
-std::vector<KernelRecord> ActivityTrace::kernels() { return {}; }
-std::vector<MemcpyRecord> ActivityTrace::memcpys() { return {}; }
+bool ActivityTrace::available() const {
+  return false;
+}
+std::string ActivityTrace::reason() const {
+  return reason_;
+}
+std::vector<KernelRecord> ActivityTrace::kernels() {
+  return {};
+}
+std::vector<MemcpyRecord> ActivityTrace::memcpys() {
+  return {};
+}
 
 #endif
 

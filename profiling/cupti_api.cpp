@@ -40,7 +40,7 @@ Loaded load() {
     return l;
   }
 #define RAYLAB_CUPTI_LOAD(fn)                                                        \
-  l.api.fn = reinterpret_cast<decltype(&::fn)>(dlsym(handle, #fn));                 \
+  l.api.fn = reinterpret_cast<decltype(&::fn)>(dlsym(handle, #fn));                  \
   if (!l.api.fn) {                                                                   \
     l.reason = "CUPTI at run time lacks " #fn " (raylab needs CUPTI 13.0 or newer)"; \
     return l;                                                                        \
@@ -83,7 +83,9 @@ std::string error_message(const Api& a, const char* call, CUptiResult result) {
           "'dcgmi profile --pause')";
       break;
     case CUPTI_ERROR_MULTIPLE_SUBSCRIBERS_NOT_SUPPORTED:
-      msg += " (another CUPTI client is attached to this process: do not run raylab under ncu or nsys)";
+      msg +=
+          " (another CUPTI client is attached to this process: do not run raylab under ncu or "
+          "nsys)";
       break;
     case CUPTI_ERROR_MIG_DEVICE_NOT_SUPPORTED:
       msg += " (profiling a MIG instance is not supported)";

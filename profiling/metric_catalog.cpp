@@ -21,9 +21,8 @@ constexpr const char* kOpPrefix = "smsp__sass_thread_inst_executed_op_";
 CatalogMetric direct(std::string name, std::string description, std::string unit,
                      std::string hw_metric, bool is_percentage, double min_value,
                      double max_value) {
-  return CatalogMetric{std::move(name), std::move(description), std::move(unit),
-                       {hw_metric},     hw_metric,              is_percentage,
-                       min_value,       max_value};
+  return CatalogMetric{std::move(name), std::move(description), std::move(unit), {hw_metric},
+                       hw_metric,       is_percentage,          min_value,       max_value};
 }
 
 CatalogMetric flop_count(std::string name, std::string description, const std::string& p) {
@@ -70,14 +69,14 @@ std::vector<CatalogMetric> build_catalog() {
                      "l1tex__t_bytes_pipe_lsu_mem_global_op_st.sum.per_second", false, 0, kInf));
   c.push_back(direct("shared_store_throughput", "Shared memory store throughput", "bytes/s",
                      "smsp__sass_data_bytes_mem_shared_op_st.sum.per_second", false, 0, kInf));
-  c.push_back(direct("shared_load_wavefront_throughput",
-                     "Shared memory load wavefronts per second (transition-guide mapping)",
-                     "wavefronts/s", "l1tex__data_pipe_lsu_wavefronts_mem_shared_op_ld.sum.per_second",
-                     false, 0, kInf));
-  c.push_back(direct("shared_store_wavefront_throughput",
-                     "Shared memory store wavefronts per second (transition-guide mapping)",
-                     "wavefronts/s", "l1tex__data_pipe_lsu_wavefronts_mem_shared_op_st.sum.per_second",
-                     false, 0, kInf));
+  c.push_back(
+      direct("shared_load_wavefront_throughput",
+             "Shared memory load wavefronts per second (transition-guide mapping)", "wavefronts/s",
+             "l1tex__data_pipe_lsu_wavefronts_mem_shared_op_ld.sum.per_second", false, 0, kInf));
+  c.push_back(
+      direct("shared_store_wavefront_throughput",
+             "Shared memory store wavefronts per second (transition-guide mapping)", "wavefronts/s",
+             "l1tex__data_pipe_lsu_wavefronts_mem_shared_op_st.sum.per_second", false, 0, kInf));
   c.push_back(direct("shared_ld_bank_conflict", "Shared memory load bank conflicts", "count",
                      "l1tex__data_bank_conflicts_pipe_lsu_mem_shared_op_ld.sum", false, 0, kInf));
   c.push_back(direct("shared_st_bank_conflict", "Shared memory store bank conflicts", "count",
@@ -206,9 +205,8 @@ class FormulaEvaluator {
     }
     if (std::isalpha(static_cast<unsigned char>(c)) || c == '_') {
       size_t start = pos_;
-      while (pos_ < text_.size() &&
-             (std::isalnum(static_cast<unsigned char>(text_[pos_])) || text_[pos_] == '_' ||
-              text_[pos_] == '.'))
+      while (pos_ < text_.size() && (std::isalnum(static_cast<unsigned char>(text_[pos_])) ||
+                                     text_[pos_] == '_' || text_[pos_] == '.'))
         ++pos_;
       std::string name = text_.substr(start, pos_ - start);
       auto it = values_.find(name);
@@ -243,8 +241,8 @@ bool is_raw_hw_metric_name(const std::string& name) {
   size_t sep = name.find("__");
   if (sep == std::string::npos || sep == 0 || sep + 2 >= name.size()) return false;
   for (char c : name)
-    if (!(std::islower(static_cast<unsigned char>(c)) || std::isdigit(static_cast<unsigned char>(c)) ||
-          c == '_' || c == '.'))
+    if (!(std::islower(static_cast<unsigned char>(c)) ||
+          std::isdigit(static_cast<unsigned char>(c)) || c == '_' || c == '.'))
       return false;
   return name.back() != '.';
 }

@@ -50,8 +50,7 @@ constexpr const char* kDurationMetric = "gpu__time_duration.sum";
 #ifdef RAYLAB_HAVE_CUPTI
 
 std::string cuda_error(const char* call, cudaError_t e) {
-  return std::string(call) + " failed: " + cudaGetErrorName(e) + " (" + cudaGetErrorString(e) +
-         ")";
+  return std::string(call) + " failed: " + cudaGetErrorName(e) + " (" + cudaGetErrorString(e) + ")";
 }
 
 // Kernel names in launch order, from the launch API callbacks: auto-range ranges are only
@@ -198,8 +197,7 @@ class RangeProfilerRun {
     // through the runtime instead.
     void* fn = nullptr;
     cudaDriverEntryPointQueryResult query{};
-    ce = cudaGetDriverEntryPointByVersion("cuCtxGetCurrent", &fn, 12000, cudaEnableDefault,
-                                          &query);
+    ce = cudaGetDriverEntryPointByVersion("cuCtxGetCurrent", &fn, 12000, cudaEnableDefault, &query);
     if (ce != cudaSuccess || !fn || query != cudaDriverEntryPointSuccess)
       return "cannot resolve cuCtxGetCurrent through cudaGetDriverEntryPointByVersion";
     auto get_current = reinterpret_cast<CUresult (*)(CUcontext*)>(fn);
@@ -600,7 +598,8 @@ nlohmann::json to_json(const MetricsResult& r) {
     j["collection_ms"] = r.collection_ms;
     nlohmann::json kernels = nlohmann::json::array();
     for (const KernelMetrics& k : r.kernels)
-      kernels.push_back({{"name", k.name}, {"launch", k.launch}, {"values", values_json(k.values)}});
+      kernels.push_back(
+          {{"name", k.name}, {"launch", k.launch}, {"values", values_json(k.values)}});
     j["kernels"] = kernels;
     j["values"] = values_json(r.values);
   }
@@ -725,9 +724,8 @@ CpuCounters measure_cpu(const std::function<void()>& work) {
 }
 
 nlohmann::json to_json(const CpuCounters& c) {
-  nlohmann::json j = {{"wall_ms", c.wall_ms},
-                      {"cpu_time_ms", c.cpu_time_ms},
-                      {"peak_rss_bytes", c.peak_rss_bytes}};
+  nlohmann::json j = {
+      {"wall_ms", c.wall_ms}, {"cpu_time_ms", c.cpu_time_ms}, {"peak_rss_bytes", c.peak_rss_bytes}};
   if (c.hw_available) {
     j["instructions"] = c.instructions;
     j["cycles"] = c.cycles;

@@ -61,7 +61,8 @@ ChipMetricCheck check_metrics_for_chip(const std::string& chip,
 
 // Aggregates kernels' values as MetricsResult::values does (sums for counts, duration-weighted
 // means for rates and percentages); used for the whole frame and per kernel name.
-std::map<std::string, MetricValue> aggregate_metric_values(const std::vector<KernelMetrics>& kernels);
+std::map<std::string, MetricValue> aggregate_metric_values(
+    const std::vector<KernelMetrics>& kernels);
 
 struct CpuCounters {
   double wall_ms = 0, cpu_time_ms = 0;

@@ -24,18 +24,18 @@ namespace raylab {
 
 // The range names every variant uses, so profiles of different variants line up.
 namespace nvtx_names {
-inline constexpr const char* kSceneBuild = "scene build";  // loading or generating the scene
-inline constexpr const char* kPrepare = "prepare";         // Renderer::prepare as a whole
-inline constexpr const char* kAccelBuild = "accel build";  // BVH or grid construction
-inline constexpr const char* kUpload = "upload";           // host -> device copies
-inline constexpr const char* kRender = "render";           // Renderer::render: the timed frame
-inline constexpr const char* kDownload = "download";       // device -> host copies of the image
+inline constexpr const char* kSceneBuild = "scene build";    // loading or generating the scene
+inline constexpr const char* kPrepare = "prepare";           // Renderer::prepare as a whole
+inline constexpr const char* kAccelBuild = "accel build";    // BVH or grid construction
+inline constexpr const char* kUpload = "upload";             // host -> device copies
+inline constexpr const char* kRender = "render";             // Renderer::render: the timed frame
+inline constexpr const char* kDownload = "download";         // device -> host copies of the image
 inline constexpr const char* kMetricsPass = "metrics pass";  // replayed, never timed
 }  // namespace nvtx_names
 
 // "point cuda-fixed spheres=1000 spp=5": the range around one experiment point.
-inline std::string point_range_name(const std::string& variant,
-                                    const std::vector<std::pair<std::string, std::string>>& params) {
+inline std::string point_range_name(
+    const std::string& variant, const std::vector<std::pair<std::string, std::string>>& params) {
   std::string name = "point " + variant;
   for (const auto& [key, value] : params) name += " " + key + "=" + value;
   return name;

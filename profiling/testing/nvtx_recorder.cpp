@@ -64,12 +64,16 @@ int NVTX_API domain_pop(nvtxDomainHandle_t d) {
 void NVTX_API domain_mark(nvtxDomainHandle_t d, const nvtxEventAttributes_t* attr) {
   record(std::string("mark\t") + domain_name(d) + "\t" + message_of(attr));
 }
-int NVTX_API global_push_ex(const nvtxEventAttributes_t* attr) { return domain_push(nullptr, attr); }
+int NVTX_API global_push_ex(const nvtxEventAttributes_t* attr) {
+  return domain_push(nullptr, attr);
+}
 int NVTX_API global_push_a(const char* message) {
   record(std::string("push\t(global)\t") + (message ? message : ""));
   return 0;
 }
-int NVTX_API global_pop() { return domain_pop(nullptr); }
+int NVTX_API global_pop() {
+  return domain_pop(nullptr);
+}
 
 bool install(NvtxGetExportTableFunc_t get_export_table, NvtxCallbackModule module,
              const std::vector<std::pair<unsigned, NvtxFunctionPointer>>& slots) {
@@ -116,9 +120,8 @@ __attribute__((visibility("default"))) size_t raylab_nvtx_recorder_count() {
 }
 
 // Copies event `index` into `buffer` (NUL-terminated, truncated to `size`); returns its length.
-__attribute__((visibility("default"))) size_t raylab_nvtx_recorder_event(size_t index,
-                                                                          char* buffer,
-                                                                          size_t size) {
+__attribute__((visibility("default"))) size_t raylab_nvtx_recorder_event(size_t index, char* buffer,
+                                                                         size_t size) {
   std::lock_guard<std::mutex> lock(g_mutex);
   if (index >= g_events.size()) return 0;
   const std::string& e = g_events[index];

@@ -58,8 +58,7 @@ bool get_recorder(Recorder& r, std::string& why) {
   nvtx_mark("initialize NVTX");  // NVTX loads its injection library on the first call
   void* handle = dlopen(RAYLAB_NVTX_RECORDER_PATH, RTLD_NOW | RTLD_NOLOAD);
   if (!handle) {
-    why = "NVTX did not load " RAYLAB_NVTX_RECORDER_PATH
-          " (build the raylab_nvtx_recorder target)";
+    why = "NVTX did not load " RAYLAB_NVTX_RECORDER_PATH " (build the raylab_nvtx_recorder target)";
     return false;
   }
   r.count = reinterpret_cast<size_t (*)()>(dlsym(handle, "raylab_nvtx_recorder_count"));
@@ -73,11 +72,11 @@ bool get_recorder(Recorder& r, std::string& why) {
   return true;
 }
 
-#define REQUIRE_RECORDER(r)                              \
-  Recorder r;                                            \
-  if (std::string why; !get_recorder(r, why)) {          \
-    if (!g_injection_set_by_us) GTEST_SKIP() << why;     \
-    FAIL() << why;                                       \
+#define REQUIRE_RECORDER(r)                          \
+  Recorder r;                                        \
+  if (std::string why; !get_recorder(r, why)) {      \
+    if (!g_injection_set_by_us) GTEST_SKIP() << why; \
+    FAIL() << why;                                   \
   }
 
 TEST(NvtxInjection, RangesArePushedAndPoppedInTheRaylabDomain) {
@@ -87,9 +86,9 @@ TEST(NvtxInjection, RangesArePushedAndPoppedInTheRaylabDomain) {
     NvtxRange outer(nvtx_names::kPrepare);
     NvtxRange inner(std::string(nvtx_names::kUpload));
   }
-  EXPECT_EQ(recorder.ranges(), (std::vector<std::string>{"push\traylab\tprepare",
-                                                         "push\traylab\tupload", "pop\traylab",
-                                                         "pop\traylab"}));
+  EXPECT_EQ(recorder.ranges(),
+            (std::vector<std::string>{"push\traylab\tprepare", "push\traylab\tupload",
+                                      "pop\traylab", "pop\traylab"}));
   recorder.clear();
   nvtx_mark("a mark");
   EXPECT_EQ(recorder.events(), std::vector<std::string>{"mark\traylab\ta mark"});

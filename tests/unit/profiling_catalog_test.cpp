@@ -19,13 +19,26 @@ std::map<std::string, double> all_hw(const CatalogMetric& m, double value) {
 }
 
 TEST(MetricCatalog, HasEveryMetricTheIssueNames) {
-  for (const char* name :
-       {"gld_throughput", "gld_efficiency", "gst_throughput", "gst_efficiency",
-        "shared_efficiency", "shared_load_throughput", "shared_store_throughput",
-        "branch_efficiency", "divergent_branch", "flop_count_dp", "flop_count_sp",
-        "achieved_occupancy", "warp_execution_efficiency", "ipc", "dram_read_throughput",
-        "l2_tex_hit_rate", "local_load_transactions", "local_store_transactions",
-        "shared_ld_bank_conflict", "shared_st_bank_conflict"}) {
+  for (const char* name : {"gld_throughput",
+                           "gld_efficiency",
+                           "gst_throughput",
+                           "gst_efficiency",
+                           "shared_efficiency",
+                           "shared_load_throughput",
+                           "shared_store_throughput",
+                           "branch_efficiency",
+                           "divergent_branch",
+                           "flop_count_dp",
+                           "flop_count_sp",
+                           "achieved_occupancy",
+                           "warp_execution_efficiency",
+                           "ipc",
+                           "dram_read_throughput",
+                           "l2_tex_hit_rate",
+                           "local_load_transactions",
+                           "local_store_transactions",
+                           "shared_ld_bank_conflict",
+                           "shared_st_bank_conflict"}) {
     EXPECT_NE(find_metric(name), nullptr) << name;
   }
   EXPECT_EQ(find_metric("no_such_metric"), nullptr);
@@ -63,8 +76,8 @@ TEST(MetricCatalog, EntriesAreCompleteAndConsistent) {
 TEST(MetricCatalog, DirectMetricsPassTheHardwareValueThrough) {
   const CatalogMetric* m = find_metric("gld_efficiency");
   ASSERT_NE(m, nullptr);
-  EXPECT_EQ(m->hw_metrics,
-            std::vector<std::string>{"smsp__sass_average_data_bytes_per_sector_mem_global_op_ld.pct"});
+  EXPECT_EQ(m->hw_metrics, std::vector<std::string>{
+                               "smsp__sass_average_data_bytes_per_sector_mem_global_op_ld.pct"});
   EXPECT_DOUBLE_EQ(evaluate_metric(*m, all_hw(*m, 18.19)), 18.19);
   EXPECT_TRUE(m->is_percentage);
 }
@@ -188,7 +201,8 @@ TEST(MetricsJson, FollowsTheResultsSchema) {
   r.passes = 5;
   KernelMetrics k;
   k.name = "render_fixed";
-  k.values["gld_efficiency"] = {18.2, "%", {"smsp__sass_average_data_bytes_per_sector_mem_global_op_ld.pct"}};
+  k.values["gld_efficiency"] = {
+      18.2, "%", {"smsp__sass_average_data_bytes_per_sector_mem_global_op_ld.pct"}};
   r.kernels.push_back(k);
   r.values = aggregate_metric_values(r.kernels);
   nlohmann::json j = to_json(r);

@@ -14,7 +14,9 @@
 namespace raylab {
 namespace {
 
-bool has_gpu() { return !query_gpus().devices.empty(); }
+bool has_gpu() {
+  return !query_gpus().devices.empty();
+}
 
 TEST(MetricsCollector, NothingRequestedRunsNothing) {
   bool ran = false;
