@@ -35,6 +35,8 @@ using json = nlohmann::json;
 constexpr size_t kMaxListedErrors = 200;
 // Arrays of this many entries or fewer are written as objects, longer ones as rows.
 constexpr size_t kMaxObjectEntries = 100;
+// Scene files nest a few levels; anything deeper is rejected before it costs memory.
+constexpr size_t kMaxNesting = 64;
 
 // ---------------------------------------------------------------------------------------------
 // Errors
@@ -186,8 +188,7 @@ class SceneSax {
 
   bool start_object(size_t) {
     if (table_) return table_container_start(false);
-    open(json::object());
-    return true;
+    return open(json::object());
   }
   bool end_object() {
     if (table_) return table_container_end();
@@ -204,8 +205,7 @@ class SceneSax {
         return true;
       }
     }
-    open(json::array());
-    return true;
+    return open(json::array());
   }
   bool end_array() {
     if (table_) return table_container_end();
@@ -248,12 +248,28 @@ class SceneSax {
   }
 
  private:
+  // An open object or array and its step from the parent ("key" or "[3]"); full paths are
+  // only put together for messages, so deep nesting costs no quadratic string building.
   struct Open {
     json* node;
-    std::string path;
+    std::string step;
   };
 
-  std::string current_path() const { return stack_.empty() ? "" : stack_.back().path; }
+  std::string current_path() const {
+    std::string path;
+    // Very deep paths are shortened in the middle; no scene needs them.
+    const size_t n = stack_.size();
+    for (size_t i = 1; i < n; ++i) {
+      if (n > 24 && i == 9) {
+        path += "...";
+        i = n - 9;
+      }
+      const std::string& step = stack_[i].step;
+      if (!path.empty() && step[0] != '[') path += '.';
+      path += step;
+    }
+    return path;
+  }
   // The JSON path of the value being read now (for syntax errors).
   std::string path_now() const {
     if (table_) return in_row_ ? row_path() + "[" + std::to_string(column_) + "]" : row_path();
@@ -267,38 +283,44 @@ class SceneSax {
     return base.empty() ? key : base + "." + key;
   }
 
-  json* insert(json&& value, std::string* path) {
+  json* insert(json&& value, std::string* step) {
     if (stack_.empty()) {
       root = std::move(value);
-      *path = "";
       return &root;
     }
     json& parent = *stack_.back().node;
     if (parent.is_array()) {
-      *path = current_path() + "[" + std::to_string(parent.size()) + "]";
+      if (step) *step = "[" + std::to_string(parent.size()) + "]";
       parent.push_back(std::move(value));
       return &parent.back();
     }
-    *path = child_path(pending_key_);
+    if (step) *step = pending_key_;
     json& slot = parent[pending_key_];
     slot = std::move(value);
     return &slot;
   }
-  void open(json&& container) {
-    std::string path;
-    json* node = insert(std::move(container), &path);
-    stack_.push_back({node, std::move(path)});
+  // False (which stops the parse) past a nesting depth no scene needs: it bounds memory and
+  // time for hostile input.
+  bool open(json&& container) {
+    if (stack_.size() >= kMaxNesting) {
+      log_.add(current_path(),
+               "nested deeper than " + std::to_string(kMaxNesting) + " levels: not a scene file");
+      syntax_failed = true;
+      return false;
+    }
+    std::string step;
+    json* node = insert(std::move(container), &step);
+    stack_.push_back({node, std::move(step)});
+    return true;
   }
   bool scalar(json&& value) {
     if (table_) return table_value(false, 0, type_name(value));
-    std::string path;
-    insert(std::move(value), &path);
+    insert(std::move(value), nullptr);
     return true;
   }
   bool number(double value, json&& as_json) {
     if (table_) return table_value(true, value, "a number");
-    std::string path;
-    insert(std::move(as_json), &path);
+    insert(std::move(as_json), nullptr);
     return true;
   }
 
@@ -379,8 +401,7 @@ class SceneSax {
     }
     // The table itself ends: leave an empty array in the DOM to say the field was there.
     table_ = nullptr;
-    std::string path;
-    insert(json::array(), &path);
+    insert(json::array(), nullptr);
     return true;
   }
 
@@ -453,6 +474,12 @@ class Fields {
 };
 
 // A number that is finite and fits a float (everything we store is float).
+// The fast test for row values: finite and inside the float range (NaN fails it too). Paths for
+// messages are only built when it fails, which keeps million-row tables fast.
+bool fits_float(double v) {
+  return std::fabs(v) < 0x1.ffffffp+127;
+}
+
 std::optional<double> checked_number(double v, const std::string& path, ErrorLog& log) {
   if (!std::isfinite(v)) {
     log.add(path, "must be a finite number (got an infinite value)");
@@ -925,6 +952,11 @@ class SceneReader {
                           m.shininess,    m.ior,        m.glossiness, m.glossy_transparency,
                           m.specular.x,   m.specular.y, m.specular.z};
       for (size_t c = 0; c < width; ++c) {
+        const Range& range = kColumns[c].range;
+        if (fits_float(v[c]) && range.contains(v[c]) && (!range.lo_open || float(v[c]) > 0)) {
+          column[c] = float(v[c]);
+          continue;
+        }
         const std::string p = index_path(index_path("material_array", row), c);
         auto x = in_range(checked_number(v[c], p, log_), kColumns[c].range, p, log_);
         if (!x) continue;
@@ -1155,6 +1187,12 @@ class SceneReader {
       const double* v = t.values.data() + offset;
       offset += width;
       if (width != 5) continue;
+      if (fits_float(v[0]) && fits_float(v[1]) && fits_float(v[2]) && fits_float(v[3]) &&
+          float(v[3]) > 0 && v[4] >= 0 && v[4] < double(scene_->materials.size()) &&
+          v[4] == std::floor(v[4])) {
+        scene_->add_sphere({float(v[0]), float(v[1]), float(v[2])}, float(v[3]), uint32_t(v[4]));
+        continue;
+      }
       const std::string p = index_path("sphere_array", row);
       bool ok = true;
       for (size_t c = 0; c < 4; ++c) ok &= bool(checked_number(v[c], index_path(p, c), log_));
@@ -1237,6 +1275,11 @@ class SceneReader {
       offset += vt.widths[row];
       positions.push_back({0, 0, 0});
       if (vt.widths[row] != 3) continue;
+      if (fits_float(v[0]) && fits_float(v[1]) && fits_float(v[2])) {
+        positions.back() = {float(v[0]), float(v[1]), float(v[2])};
+        usable[row] = true;
+        continue;
+      }
       const std::string p = index_path("vertices", row);
       bool ok = true;
       for (size_t c = 0; c < 3; ++c) ok &= bool(checked_number(v[c], index_path(p, c), log_));
@@ -1253,25 +1296,29 @@ class SceneReader {
       const double* v = ft.values.data() + offset;
       offset += ft.widths[row];
       if (ft.widths[row] != 4) continue;
-      const std::string p = index_path("faces", row);
+      auto p = [&] { return index_path("faces", row); };
       uint32_t corner[3];
       bool ok = true;
       for (size_t c = 0; c < 3; ++c) {
         const double x = v[c];
         if (!(x >= 0 && x == std::floor(x) && x < double(positions.size()))) {
-          log_.add(index_path(p, c), "vertex index " + format_value(x) + " is not one of the " +
-                                         std::to_string(positions.size()) + " vertices");
+          log_.add(index_path(p(), c), "vertex index " + format_value(x) + " is not one of the " +
+                                           std::to_string(positions.size()) + " vertices");
           ok = false;
           continue;
         }
         corner[c] = uint32_t(x);
         ok &= bool(usable[corner[c]]);
       }
-      auto material = material_index(v[3], index_path(p, 3));
+      std::optional<uint32_t> material;
+      if (v[3] >= 0 && v[3] < double(scene_->materials.size()) && v[3] == std::floor(v[3]))
+        material = uint32_t(v[3]);
+      else
+        material = material_index(v[3], index_path(p(), 3));
       if (!ok || !material) continue;
       if (triangle_is_degenerate(positions[corner[0]], positions[corner[1]],
                                  positions[corner[2]])) {
-        log_.add(p, "face has zero area (its vertices coincide or are collinear)");
+        log_.add(p(), "face has zero area (its vertices coincide or are collinear)");
         continue;
       }
       scene_->add_triangle(base + corner[0], base + corner[1], base + corner[2], *material);

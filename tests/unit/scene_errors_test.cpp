@@ -374,3 +374,22 @@ TEST(SceneErrors, ManyErrorsAreCapped) {
 
 }  // namespace
 }  // namespace raylab
+
+namespace raylab {
+namespace {
+
+TEST(SceneErrors, DeepNestingIsRejectedQuickly) {
+  const size_t depth = 200000;
+  const std::string arrays = "{\"a\": " + std::string(depth, '[') + std::string(depth, ']') + "}";
+  EXPECT_HAS(text_error(arrays), "nested deeper than 64 levels");
+  std::string objects;
+  for (size_t i = 0; i < depth; ++i) objects += "{\"camera\":";
+  EXPECT_HAS(text_error(objects), "test.json: camera.camera.camera");
+  // Inside a row table the nesting is skipped, not stored.
+  EXPECT_HAS(
+      text_error("{\"sphere_array\": [" + std::string(depth, '[') + std::string(depth, ']') + "]}"),
+      "sphere_array[0][0]: expected a number, got an array");
+}
+
+}  // namespace
+}  // namespace raylab
