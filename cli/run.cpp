@@ -205,8 +205,8 @@ const CommandRegistrar kRun{
       cmd->add_flag("--force", args->force,
                     "Overwrite existing results (and their cached references)");
       cmd->add_option("--only", args->only,
-                      "Run only points whose id matches this glob (implied * at both ends); "
-                      "repeatable");
+                      "Run only points whose id matches this glob over whole parameters "
+                      "(variant=cuda-*, 'spheres=1000;*spp=5'); repeatable");
       cmd->add_flag("--dry-run", args->dry_run,
                     "List the points and the estimated time; run nothing");
       cmd->callback([args] { run_command(*args); });

@@ -73,8 +73,10 @@ bool filter_matches(const json& filter, const json& params) {
 }
 
 bool id_matches_pattern(const std::string& id, const std::string& pattern) {
-  std::string glob = "*" + pattern + "*";
-  return fnmatch(glob.c_str(), id.c_str(), 0) == 0;
+  // Whole parameters only: "spheres=10" must not pick spheres=100.
+  std::string glob = "*;" + pattern + ";*";
+  std::string text = ";" + id + ";";
+  return fnmatch(glob.c_str(), text.c_str(), 0) == 0;
 }
 
 std::vector<Point> expand_sweep(const ExperimentSpec& spec) {

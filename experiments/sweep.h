@@ -38,8 +38,9 @@ std::vector<Point> expand_sweep(const ExperimentSpec& spec);
 // point has no value for (spheres of a scene file) does not match.
 bool filter_matches(const nlohmann::json& filter, const nlohmann::json& params);
 
-// --only: a glob over the point id with an implied * at both ends, so "variant=cpu-omp" picks
-// every cpu-omp point and "spheres=10;*spp=4" narrows further.
+// --only: a glob over whole parameters of the point id: "variant=cpu-omp" picks every cpu-omp
+// point, "spheres=10" picks spheres=10 but not spheres=100, "variant=cuda-*" every CUDA
+// variant, and "spheres=10;*spp=4" narrows further.
 bool id_matches_pattern(const std::string& id, const std::string& pattern);
 
 }  // namespace raylab

@@ -171,6 +171,11 @@ TEST(ExperimentSpec, OnlyPatternsMatchIds) {
   EXPECT_TRUE(id_matches_pattern(id, "spheres=10;*spp=1"));
   EXPECT_FALSE(id_matches_pattern(id, "variant=cuda"));
   EXPECT_FALSE(id_matches_pattern(id, "spheres=100;"));
+  EXPECT_FALSE(id_matches_pattern(id, "spheres=1"));  // whole values: not a prefix of 10
+  EXPECT_FALSE(id_matches_pattern(id, "variant=cpu"));
+  EXPECT_TRUE(id_matches_pattern(id, "variant=cpu-*"));
+  EXPECT_TRUE(id_matches_pattern(id, "seed=1"));
+  EXPECT_TRUE(id_matches_pattern(id, "scene=rand"));
 }
 
 }  // namespace
