@@ -1,5 +1,6 @@
 #include "experiments/references.h"
 
+#include <cctype>
 #include <chrono>
 #include <filesystem>
 

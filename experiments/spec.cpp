@@ -1,5 +1,6 @@
 #include "experiments/spec.h"
 
+#include <cctype>
 #include <cmath>
 #include <filesystem>
 #include <fstream>

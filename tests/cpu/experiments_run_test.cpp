@@ -257,6 +257,32 @@ TEST_F(RunTest, FailingPointsAreRecordedAndTheRestRun) {
   EXPECT_EQ(ok, 8u);
 }
 
+TEST_F(RunTest, RefusedScenesAndTimeoutsAreFailedRecords) {
+  // cpu-omp goes to depth 30: depth 40 is refused (UnsupportedScene). A time limit far
+  // below one frame fails the point as a timeout, keeping what it measured.
+  std::string spec = write_spec("r.json", R"({"name": "refuse",
+    "scenes": {"generator": "paper-random", "spheres": 50},
+    "axes": {"variant": "cpu-omp", "resolution": "64x36", "depth": [3, 40]},
+    "repetitions": {"warmup_runs": 1, "min_runs": 3, "max_time_s": 1e-6}})");
+  std::string results = (dir_ / "r.json.out").string();
+  ASSERT_EQ(run({"run", spec, "-o", results}), 0) << log();
+  ResultsFile f = read_results(results);
+  ASSERT_EQ(f.records.size(), 2u);
+  for (const json& r : f.records) {
+    SCOPED_TRACE(r["id"].get<std::string>());
+    EXPECT_EQ(r["status"], "failed");
+    std::string error = r["error"];
+    if (r["params"]["depth"] == 40) {
+      EXPECT_NE(error.find("depth"), std::string::npos) << error;
+      EXPECT_TRUE(r["timing"].is_null());
+    } else {
+      EXPECT_EQ(error.rfind("timeout:", 0), 0u) << error;
+      EXPECT_EQ(r["timing"]["warmup_runs"], 1);
+      EXPECT_EQ(r["timing"]["runs"], 0);
+    }
+  }
+}
+
 TEST_F(RunTest, RefusesToOverwriteWithoutResumeOrForce) {
   std::string spec = write_spec("tiny.json", tiny_spec(0));
   std::string results = (dir_ / "r.json").string();
