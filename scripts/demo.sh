@@ -1,13 +1,19 @@
 #!/usr/bin/env bash
-# Installs what is missing, builds, and runs the main job: the default experiment, on the GPU
-# when there is one, else on the CPU.
+# Installs what is missing, builds, and runs the main job: the default experiment
+# (experiments/specs/quick-gpu.json on a GPU, quick.json on the CPU), then its report.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 scripts/install-deps.sh
 scripts/build.sh default
 bin=build/default/raylab
 "$bin" info
+spec=experiments/specs/quick.json
+if "$bin" info --json | /usr/bin/python3 -c 'import json,sys; sys.exit(0 if json.load(sys.stdin)["gpus"]["devices"] else 1)'; then
+  spec=experiments/specs/quick-gpu.json
+fi
 mkdir -p out
-"$bin" render --scene scenes/paper-figure1.json --variant cpu-omp --width 320 --height 180 \
-  -o out/demo-figure1.png
-echo "demo: image in out/demo-figure1.png"
+results=out/$(basename "$spec" .json).json
+"$bin" run "$spec" -o "$results"
+"$bin" report "$results" -o out/report --format md,csv,html
+echo
+echo "demo: results in $results, report in out/report/ (open out/report/report.html)"
