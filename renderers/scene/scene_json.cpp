@@ -1092,7 +1092,10 @@ class SceneReader {
                 (type == "ambient" ? "; ambient light is the top-level \"ambient\" field)" : ")"));
         ok = false;
       }
-      if (!type.empty() || ok) f.reject_unknown();
+      // Fields of an unknown type would all look unknown: its type error says enough.
+      const bool known_type =
+          type == "point" || type == "directional" || type == "spot" || type == "area";
+      if (known_type) f.reject_unknown();
       if (ok) scene_->lights.push_back(light);
     }
   }

@@ -99,6 +99,8 @@ std::vector<std::string> validate_scene(const Scene& s) {
     bool ok = finite(l.position) && finite(l.direction) && finite(l.color) && finite(l.intensity) &&
               finite(l.u_axis) && finite(l.v_axis) && finite(l.cos_inner) && finite(l.cos_outer);
     if (!ok) error(at("lights", i), "has a NaN or infinite parameter");
+    if (uint32_t(l.kind) > uint32_t(LightKind::Area))
+      error(at("lights", i), "unknown light kind " + std::to_string(uint32_t(l.kind)));
     if (!(l.intensity >= 0)) error(at("lights", i), "intensity must be >= 0");
     if (!unit_color(l.color)) error(at("lights", i), "colour must be in [0, 1]");
     if (l.kind == LightKind::Area) {
