@@ -254,7 +254,11 @@ json run_point(const Point& p, PointContext& ctx) {
         reference_errors.push_back(ref.error);
         return;
       }
-      rec[field] = error_json(compare_images(image, *ref.image));
+      try {
+        rec[field] = error_json(compare_images(image, *ref.image));
+      } catch (const std::exception& e) {  // e.g. the variant drew another size
+        reference_errors.push_back(std::string(field) + ": " + e.what());
+      }
     };
     std::string key = scene_key(ctx.spec, p);
     if (ctx.spec.references.same_seed) {
