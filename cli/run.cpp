@@ -206,7 +206,10 @@ const CommandRegistrar kRun{
                     "Overwrite existing results (and their cached references)");
       cmd->add_option("--only", args->only,
                       "Run only points whose id matches this glob over whole parameters "
-                      "(variant=cuda-*, 'spheres=1000;*spp=5'); repeatable");
+                      "(variant=cuda-*, 'spheres=1000;*spp=5'); repeatable")
+          ->expected(1)  // one pattern each, so a following spec path stays positional
+          ->multi_option_policy(CLI::MultiOptionPolicy::TakeAll)
+          ->allow_extra_args(false);
       cmd->add_flag("--dry-run", args->dry_run,
                     "List the points and the estimated time; run nothing");
       cmd->callback([args] { run_command(*args); });
