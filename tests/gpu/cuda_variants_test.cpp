@@ -21,6 +21,10 @@ struct Case {
   uint32_t depth, spp;
 };
 
+void PrintTo(const Case& c, std::ostream* os) {
+  *os << c.variant << " on " << c.scene << ", depth " << c.depth << ", " << c.spp << " spp";
+}
+
 Scene load(const std::string& name) {
   if (name == "benchmark") return generate_paper_scene(1000, 1);
   return load_scene_file(scene_path(name));
