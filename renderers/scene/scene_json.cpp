@@ -1527,12 +1527,18 @@ class Writer {
     out.append(s);
     return *this;
   }
-  // Shortest digits that parse back (through double, as nlohmann reads) to the same float. -0
-  // keeps its sign as "-0.0": a bare "-0" is an integer to a JSON parser.
+  // Shortest digits that parse back to the same float, through double as nlohmann reads them.
+  // Shortest digits are exact for float parsing but, for one float in 2^31 (7.038531e-26),
+  // the double in between rounds the other way; then 9 digits, always exact (their error is
+  // far below half a float ulp). -0 keeps its sign as "-0.0": a bare "-0" is an integer.
   Writer& f(float v) {
     if (v == 0 && std::signbit(v)) return raw("-0.0");
     char buf[32];
     auto r = std::to_chars(buf, buf + sizeof buf, v);
+    double back = 0;
+    std::from_chars(buf, r.ptr, back);
+    if (!bits_equal(float(back), v))
+      r = std::to_chars(buf, buf + sizeof buf, v, std::chars_format::general, 9);
     out.append(buf, r.ptr);
     return *this;
   }

@@ -245,9 +245,11 @@ TEST(SceneRoundTrip, FloatsSurviveTextThroughDouble) {
   // check a broad sample of bit patterns, including subnormals and the extremes.
   std::mt19937 rng(7);
   Scene s = generate_paper_scene(0, 1);
-  std::vector<float> samples = {std::numeric_limits<float>::max(),
-                                std::numeric_limits<float>::min(),
-                                std::numeric_limits<float>::denorm_min(), -0.0f, 1e-45f};
+  std::vector<float> samples = {
+      std::numeric_limits<float>::max(), std::numeric_limits<float>::min(),
+      std::numeric_limits<float>::denorm_min(), -0.0f, 1e-45f,
+      // Its shortest digits read through double give the next float.
+      std::strtof("7.038531e-26", nullptr), -std::strtof("7.038531e-26", nullptr)};
   for (int i = 0; i < 200000; ++i) {
     uint32_t b = rng() & 0x7FFFFFFFu;
     if ((b & 0x7F800000u) == 0x7F800000u) continue;  // inf / NaN
