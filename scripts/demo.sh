@@ -13,7 +13,7 @@ if "$bin" info --json | /usr/bin/python3 -c 'import json,sys; sys.exit(0 if json
 fi
 mkdir -p out
 results=out/$(basename "$spec" .json).json
-"$bin" run "$spec" -o "$results"
+"$bin" run "$spec" -o "$results" --force
 "$bin" report "$results" -o out/report --format md,csv,html
 echo
 echo "demo: results in $results, report in out/report/ (open out/report/report.html)"

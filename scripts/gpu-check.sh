@@ -3,6 +3,8 @@
 # (and compute-sanitizer on them), then any benchmark spec given as an argument.
 # Logs go under $OUT when it is set (the device tool brings that folder back).
 # Usage: scripts/gpu-check.sh [experiments/specs/SPEC.json ...]
+#   GPU_CHECK_ONLY='variant=cuda-*'  passes --only to every benchmark run
+#   GPU_CHECK_SKIP_TESTS=1           benchmarks only (the build is still checked)
 set -uo pipefail
 cd "$(dirname "$0")/.."
 out=${OUT:-out/gpu-check}
@@ -38,11 +40,13 @@ fi
 bin=build/gpu/raylab
 "$bin" info | tee "$out/info.txt"
 
+if [ -z "${GPU_CHECK_SKIP_TESTS:-}" ]; then
 step "GPU tests"
 (cd build/gpu && ctest -L gpu --output-on-failure --timeout 300) 2>&1 | tee "$out/gpu-tests.log"
 [ "${PIPESTATUS[0]}" -eq 0 ] || status=1
+fi
 
-if [ -x scripts/sanitize-gpu.sh ]; then
+if [ -z "${GPU_CHECK_SKIP_TESTS:-}" ] && [ -x scripts/sanitize-gpu.sh ]; then
   step "compute-sanitizer"
   scripts/sanitize-gpu.sh "$bin" 2>&1 | tee "$out/sanitizer.log"
   [ "${PIPESTATUS[0]}" -eq 0 ] || status=1
@@ -51,7 +55,8 @@ fi
 for spec in "$@"; do
   name=$(basename "$spec" .json)
   step "benchmark $name"
-  "$bin" run "$spec" -o "$out/$name.json" 2>&1 | tee "$out/$name.log"
+  "$bin" run "$spec" -o "$out/$name.json" --force ${GPU_CHECK_ONLY:+--only "$GPU_CHECK_ONLY"} 2>&1 |
+    tee "$out/$name.log"
   [ "${PIPESTATUS[0]}" -eq 0 ] || status=1
 done
 echo "gpu-check: status $status"
