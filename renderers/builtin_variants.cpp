@@ -4,12 +4,14 @@
 namespace raylab {
 
 void register_cpu_variants(Registry& registry);
+void register_cpu_bvh(Registry& registry);
 #ifdef RAYLAB_HAVE_CUDA
 void register_cuda_variants(Registry& registry);
 #endif
 
 void register_builtin_variants(Registry& registry) {
   register_cpu_variants(registry);
+  register_cpu_bvh(registry);
 #ifdef RAYLAB_HAVE_CUDA
   register_cuda_variants(registry);
 #endif

@@ -6,6 +6,8 @@
 
 namespace raylab {
 
+struct BvhNode;  // bvh.h
+
 struct SceneView {
   const Vec4f* spheres = nullptr;  // centre xyz, radius w
   const uint32_t* sphere_material = nullptr;
@@ -27,6 +29,12 @@ struct SceneView {
   Vec3f background{0, 0, 0};
   Camera camera;
   uint32_t features = 0;
+
+  // The acceleration structure, for Accel policies that have one (BvhAccel, bvh.h); BruteForce
+  // ignores it, and BvhAccel falls back to brute force while bvh_node_count is 0.
+  const BvhNode* bvh_nodes = nullptr;
+  const uint32_t* bvh_prims = nullptr;  // primitive ids of the leaves, as in intersect.h
+  uint32_t bvh_node_count = 0;
 };
 
 }  // namespace raylab

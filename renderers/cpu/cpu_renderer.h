@@ -1,15 +1,19 @@
 // The CPU variants: one pixel loop over the shared tracer, single-threaded or OpenMP, in the
-// arithmetic the variant names. A variant file only picks the template arguments.
+// arithmetic the variant names, over the Accel it names (BruteForce, or BvhAccel: prepare()
+// builds the BVH). A variant file only picks the template arguments.
 #pragma once
 
 #include <omp.h>
 
 #include <atomic>
 #include <chrono>
+#include <type_traits>
 
 #include "profiling/nvtx.h"
+#include "renderers/core/bvh.h"
 #include "renderers/core/tracer.h"
 #include "renderers/renderer.h"
+#include "renderers/scene/bvh_build.h"
 
 namespace raylab {
 
@@ -27,7 +31,16 @@ class CpuRenderer final : public Renderer {
     settings_ = settings;
     width_ = settings.width ? settings.width : scene.camera.width;
     height_ = settings.height ? settings.height : scene.camera.height;
+    if constexpr (std::is_same_v<Accel, BvhAccel>) {
+      NvtxRange build("bvh build");
+      bvh_ = build_bvh(scene);
+      attach_bvh(view_, bvh_.view());
+    }
   }
+
+  // Wall time of the acceleration structure's build in the last prepare(); 0 without one.
+  double accel_build_ms() const { return bvh_.build_ms; }
+  const Bvh& bvh() const { return bvh_; }
 
   RenderStats render(Image& image) override {
     NvtxRange range(std::string(name_) + " render");
@@ -72,6 +85,7 @@ class CpuRenderer final : public Renderer {
   const char* name_;
   const Scene* scene_ = nullptr;
   SceneView view_;
+  Bvh bvh_;  // BvhAccel only: what view_'s bvh_* fields point into
   RenderSettings settings_;
   uint32_t width_ = 0, height_ = 0;
 };

@@ -1,0 +1,128 @@
+// cpu-bvh against cpu-omp (the same tracer over brute force), and the BVH reference against a
+// brute-force fp64 render: the BVH must not change the image.
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cstdio>
+#include <filesystem>
+
+#include "renderers/cpu/cpu_renderer.h"
+#include "renderers/scene/generator.h"
+#include "tests/support/render_helpers.h"
+
+namespace raylab {
+namespace {
+
+using testing::count_non_finite;
+using testing::images_agree;
+using testing::render_with;
+using testing::scene_path;
+using testing::small_settings;
+
+uint64_t bit_differences(const Image& a, const Image& b) {
+  uint64_t n = 0;
+  for (size_t i = 0; i < a.pixels.size(); ++i)
+    if (a.pixels[i].x != b.pixels[i].x || a.pixels[i].y != b.pixels[i].y ||
+        a.pixels[i].z != b.pixels[i].z)
+      ++n;
+  return n;
+}
+
+// cpu-bvh's image against cpu-omp's: within images_agree, and the number of pixels that are not
+// bit-identical in the log (BvhAccel returns BruteForce's hits exactly, so expect 0).
+void expect_same_as_omp(const std::string& label, const Scene& scene, const RenderSettings& s) {
+  const Image omp = render_with("cpu-omp", scene, s);
+  const Image bvh = render_with("cpu-bvh", scene, s);
+  ASSERT_EQ(omp.pixels.size(), bvh.pixels.size());
+  EXPECT_EQ(count_non_finite(bvh), 0u) << label;
+  EXPECT_TRUE(images_agree(bvh, omp)) << label;
+  const uint64_t diff = bit_differences(bvh, omp);
+  std::printf("[ cpu-bvh  ] %s: %llu of %zu pixels not bit-identical to cpu-omp\n", label.c_str(),
+              (unsigned long long)diff, bvh.pixels.size());
+}
+
+TEST(CpuBvh, Figure1MatchesCpuOmp) {
+  expect_same_as_omp("paper-figure1", load_scene_file(scene_path("paper-figure1.json")),
+                     small_settings(128, 72, 2, 3));
+}
+
+TEST(CpuBvh, BenchmarkSceneMatchesCpuOmp) {
+  expect_same_as_omp("benchmark 1000 spheres", generate_paper_scene(1000, 1),
+                     small_settings(64, 36, 2, 5));
+}
+
+TEST(CpuBvh, ObjTetraMatchesCpuOmp) {
+  expect_same_as_omp("obj-tetra", load_scene_file(scene_path("obj-tetra.json")),
+                     small_settings(96, 54, 1, 5));
+}
+
+TEST(CpuBvh, HardScenesMatchCpuOmp) {
+  std::vector<std::filesystem::path> files;
+  for (const auto& e : std::filesystem::directory_iterator(scene_path("hard")))
+    if (e.path().extension() == ".json") files.push_back(e.path());
+  std::sort(files.begin(), files.end());
+  ASSERT_FALSE(files.empty());
+  for (const auto& f : files)
+    expect_same_as_omp(f.stem().string(), load_scene_file(f.string()),
+                       small_settings(160, 90, 1, 8));
+}
+
+// The speed-up is reported, not asserted: timings on a shared 2-core machine are noisy.
+TEST(CpuBvh, SpeedUpOverCpuOmpOnTheBenchmarkScene) {
+  const Scene scene = generate_paper_scene(1000, 1);
+  const RenderSettings s = small_settings(160, 90, 1, 5);
+  RenderStats omp, bvh;
+  const Image a = render_with("cpu-omp", scene, s, &omp);
+  const Image b = render_with("cpu-bvh", scene, s, &bvh);
+  EXPECT_TRUE(images_agree(b, a));
+  CpuRenderer<Fp32, CpuThreading::OpenMP, BvhAccel> renderer("cpu-bvh");
+  renderer.prepare(scene, s);
+  std::printf(
+      "[ cpu-bvh  ] benchmark scene 160x90, 1 spp, depth 5: cpu-omp %.1f ms, cpu-bvh %.1f ms "
+      "(build %.2f ms, %zu nodes, depth %u): speed-up %.1fx\n",
+      omp.render_ms, bvh.render_ms, renderer.accel_build_ms(), renderer.bvh().nodes.size(),
+      renderer.bvh().depth, omp.render_ms / bvh.render_ms);
+  RecordProperty("speedup_160x90", std::to_string(omp.render_ms / bvh.render_ms));
+}
+
+// The fp64 reference over brute force, the ground truth the BVH reference must reproduce.
+Image brute_force_reference(const Scene& scene, const RenderSettings& s) {
+  CpuRenderer<Fp64, CpuThreading::OpenMP, BruteForce> renderer("reference-brute-force");
+  renderer.prepare(scene, s);
+  Image image;
+  renderer.render(image);
+  return image;
+}
+
+void expect_reference_is_brute_force(const std::string& label, const Scene& scene,
+                                     const RenderSettings& s) {
+  const Image brute = brute_force_reference(scene, s);
+  const Image reference = render_with("reference", scene, s);
+  const uint64_t diff = bit_differences(reference, brute);
+  std::printf("[ reference] %s: %llu of %zu pixels not bit-identical to brute force\n",
+              label.c_str(), (unsigned long long)diff, brute.pixels.size());
+  EXPECT_EQ(diff, 0u) << label;
+}
+
+TEST(ReferenceBvh, Figure1IsBruteForce) {
+  expect_reference_is_brute_force("paper-figure1",
+                                  load_scene_file(scene_path("paper-figure1.json")),
+                                  small_settings(96, 54, 1, 3));
+}
+
+TEST(ReferenceBvh, BenchmarkSceneIsBruteForce) {
+  expect_reference_is_brute_force("benchmark 1000 spheres", generate_paper_scene(1000, 1),
+                                  small_settings(48, 27, 1, 5));
+}
+
+TEST(ReferenceBvh, HardScenesAreBruteForce) {
+  for (const auto& e : std::filesystem::directory_iterator(scene_path("hard")))
+    if (e.path().extension() == ".json")
+      expect_reference_is_brute_force(e.path().stem().string(), load_scene_file(e.path().string()),
+                                      small_settings(80, 45, 1, 8));
+  expect_reference_is_brute_force("obj-tetra", load_scene_file(scene_path("obj-tetra.json")),
+                                  small_settings(80, 45, 1, 5));
+}
+
+}  // namespace
+}  // namespace raylab
