@@ -13,6 +13,7 @@ namespace {
 constexpr float kPadRelative = 1e-5f;
 constexpr uint32_t kBins = 16;
 constexpr uint32_t kMaxLeafSize = 4;
+constexpr uint32_t kParallelFrom = 1u << 16;  // primitives; below, a serial build
 
 struct Box {
   float lo[3] = {std::numeric_limits<float>::infinity(), std::numeric_limits<float>::infinity(),
@@ -56,12 +57,22 @@ struct Split {
   Box left, right, left_centres, right_centres;
 };
 
+// A subtree left for later: built on its own (in parallel with the others) into its own node
+// array, then appended. The result is the same tree as a serial build, in a different order.
+struct Subtree {
+  uint32_t node, begin, end, depth;
+  Box box, centres;
+};
+
 class Builder {
  public:
   Builder(std::vector<Prim>& prims, std::vector<uint32_t>& order, std::vector<BvhNode>& nodes)
       : prims_(prims), order_(order), nodes_(nodes) {}
 
   uint32_t max_depth = 0, leaves = 0;
+  // When set, ranges of at most defer_at primitives are recorded here instead of built.
+  std::vector<Subtree>* deferred = nullptr;
+  uint32_t defer_at = 0;
 
   void build(uint32_t node, uint32_t begin, uint32_t end, const Box& box, const Box& centres,
              uint32_t depth) {
@@ -69,6 +80,10 @@ class Builder {
     n.lo = {box.lo[0], box.lo[1], box.lo[2]};
     n.hi = {box.hi[0], box.hi[1], box.hi[2]};
     const uint32_t count = end - begin;
+    if (deferred && count <= defer_at) {
+      deferred->push_back({node, begin, end, depth, box, centres});
+      return;
+    }
 
     Split split;
     uint32_t mid = begin;
@@ -244,10 +259,11 @@ Bvh build_bvh(const Scene& scene) {
   if (count > 0) {
     std::vector<Prim> prims(count);
     Box box, centres;
-    for (uint32_t i = 0; i < count; ++i) {
+#pragma omp parallel for schedule(static)
+    for (int64_t i = 0; i < int64_t(count); ++i) {
       Vec3f lo, hi;
-      primitive_box(scene, i, &lo, &hi);
-      Prim& p = prims[i];
+      primitive_box(scene, uint32_t(i), &lo, &hi);
+      Prim& p = prims[size_t(i)];
       p.box.lo[0] = lo.x;
       p.box.lo[1] = lo.y;
       p.box.lo[2] = lo.z;
@@ -255,6 +271,8 @@ Bvh build_bvh(const Scene& scene) {
       p.box.hi[1] = hi.y;
       p.box.hi[2] = hi.z;
       for (int a = 0; a < 3; ++a) p.centre[a] = 0.5f * p.box.lo[a] + 0.5f * p.box.hi[a];
+    }
+    for (const Prim& p : prims) {
       box.grow(p.box);
       centres.grow(p.centre);
     }
@@ -263,9 +281,43 @@ Bvh build_bvh(const Scene& scene) {
     bvh.nodes.reserve(2 * size_t(count));
     bvh.nodes.emplace_back();
     Builder builder(prims, bvh.prims, bvh.nodes);
+    // Large scenes: the top of the tree serially, then its subtrees of at most 1/32 of the
+    // primitives on every core (disjoint ranges of the index list), appended in order.
+    std::vector<Subtree> subtrees;
+    if (count >= kParallelFrom) {
+      builder.deferred = &subtrees;
+      builder.defer_at = count / 32;
+    }
     builder.build(0, 0, count, box, centres, 0);
-    bvh.depth = builder.max_depth;
-    bvh.leaf_count = builder.leaves;
+    uint32_t depth = builder.max_depth, leaves = builder.leaves;
+    std::vector<std::vector<BvhNode>> built(subtrees.size());
+    std::vector<uint32_t> sub_depth(subtrees.size()), sub_leaves(subtrees.size());
+#pragma omp parallel for schedule(dynamic, 1)
+    for (int64_t i = 0; i < int64_t(subtrees.size()); ++i) {
+      const Subtree& t = subtrees[size_t(i)];
+      std::vector<BvhNode>& local = built[size_t(i)];
+      local.reserve(2 * size_t(t.end - t.begin));
+      local.emplace_back();
+      Builder sub(prims, bvh.prims, local);
+      sub.build(0, t.begin, t.end, t.box, t.centres, t.depth);
+      sub_depth[size_t(i)] = sub.max_depth;
+      sub_leaves[size_t(i)] = sub.leaves;
+    }
+    for (size_t i = 0; i < subtrees.size(); ++i) {
+      // Local node j > 0 goes to offset + j - 1; the local root replaces the placeholder.
+      const uint32_t offset = uint32_t(bvh.nodes.size());
+      const auto relocate = [&](BvhNode n) {
+        if (n.count == 0) n.first = offset + n.first - 1;
+        return n;
+      };
+      bvh.nodes[subtrees[i].node] = relocate(built[i][0]);
+      for (size_t j = 1; j < built[i].size(); ++j) bvh.nodes.push_back(relocate(built[i][j]));
+      depth = std::max(depth, sub_depth[i]);
+      leaves += sub_leaves[i];
+      std::vector<BvhNode>().swap(built[i]);
+    }
+    bvh.depth = depth;
+    bvh.leaf_count = leaves;
     bvh.nodes.shrink_to_fit();
   }
   bvh.build_ms =

@@ -324,6 +324,20 @@ TEST(BvhAccel, ClosestAndOccludedEqualBruteForceOnFileScenes) {
   compare_accels<Fp64>(bench, 5000, 7, &c64);
 }
 
+// Above 65536 primitives the build's subtrees go in parallel: the same checks on such a scene.
+TEST(BvhAccel, ParallelBuildIsExactToo) {
+  Scene scene = random_scene(60000, 20000, 21);
+  scene.name = "80k primitives";
+  const Bvh a = build_bvh(scene), b = build_bvh(scene);
+  ASSERT_EQ(a.nodes.size(), b.nodes.size());
+  EXPECT_EQ(a.prims, b.prims);  // deterministic
+  Counts<Fp32> c32;
+  Counts<Fp64> c64;
+  compare_accels<Fp32>(scene, 300, 22, &c32);
+  compare_accels<Fp64>(scene, 200, 23, &c64);
+  EXPECT_GT(c32.hits, 0u);
+}
+
 TEST(BvhAccel, EmptyBvhFallsBackToBruteForce) {
   const Scene scene = random_scene(50, 20, 9);
   const SceneView view = scene.view();  // no BVH attached
@@ -344,6 +358,7 @@ TEST(BvhBuild, MillionSpheresBuildTime) {
       bvh.build_ms, bvh.nodes.size(), bvh.nodes.size() * sizeof(BvhNode) >> 20, bvh.depth,
       bvh.leaf_count);
   RecordProperty("build_ms_1M_spheres", std::to_string(bvh.build_ms));
+  check_invariants(scene, bvh);
   EXPECT_EQ(bvh.prims.size(), scene.spheres.size());
   EXPECT_LE(bvh.depth, kBvhMaxDepth);
   EXPECT_EQ(bvh.nodes.size(), 2 * size_t(bvh.leaf_count) - 1);
