@@ -49,9 +49,12 @@ std::vector<CatalogMetric> build_catalog() {
   // is kept as shared_load_wavefront_throughput.
   c.push_back(direct("shared_load_throughput", "Shared memory load throughput", "bytes/s",
                      "smsp__sass_data_bytes_mem_shared_op_ld.sum.per_second", false, 0, kInf));
+  // Requested over transferred bytes: above 100% when the threads of a warp load the same
+  // address (a broadcast), as every brute-force variant does for each sphere. Measured on H100:
+  // 160% for cuda-shared on the paper's scene.
   c.push_back(direct("gld_efficiency", "Global memory load efficiency", "%",
                      "smsp__sass_average_data_bytes_per_sector_mem_global_op_ld.pct", true, 0,
-                     100));
+                     kInf));
   c.push_back(direct("gld_throughput", "Global memory load throughput", "bytes/s",
                      "l1tex__t_bytes_pipe_lsu_mem_global_op_ld.sum.per_second", false, 0, kInf));
   // The rest of the paper's metrics (flop_count_dp found the leftover doubles; divergence).

@@ -5,6 +5,8 @@
 
 #include <cuda_runtime.h>
 
+#include <cstdio>
+#include <cstdlib>
 #include <string>
 
 #include "renderers/cuda/cuda_check.h"
@@ -22,7 +24,13 @@ template <typename Kernel>
 void set_recursion_stack(const std::string& variant, uint32_t depth, Kernel kernel) {
   cudaFuncAttributes attributes{};
   RAYLAB_CUDA_CHECK(cudaFuncGetAttributes(&attributes, kernel));
-  const size_t bytes = attributes.localSizeBytes + size_t(depth + 1) * kRecursionFrameBytes;
+  size_t bytes = attributes.localSizeBytes + size_t(depth + 1) * kRecursionFrameBytes;
+  // For experiments on the stack itself: RAYLAB_DEVICE_STACK_BYTES overrides the estimate.
+  if (const char* override_bytes = std::getenv("RAYLAB_DEVICE_STACK_BYTES"))
+    bytes = size_t(std::strtoull(override_bytes, nullptr, 10));
+  if (std::getenv("RAYLAB_VERBOSE"))
+    std::fprintf(stderr, "%s: kernel local %zu B, device stack set to %zu B per thread\n",
+                 variant.c_str(), size_t(attributes.localSizeBytes), bytes);
   cudaError_t err = cudaDeviceSetLimit(cudaLimitStackSize, bytes);
   if (err != cudaSuccess) {
     cudaGetLastError();

@@ -1,6 +1,8 @@
 // The metric catalog and its formula evaluation: host-only, no GPU needed.
 #include <gtest/gtest.h>
 
+#include <limits>
+
 #include <cmath>
 #include <set>
 #include <stdexcept>
@@ -61,7 +63,12 @@ TEST(MetricCatalog, EntriesAreCompleteAndConsistent) {
     if (m.is_percentage) {
       EXPECT_EQ(m.unit, "%");
       EXPECT_EQ(m.min_value, 0);
-      EXPECT_EQ(m.max_value, 100);
+      // Load efficiency counts requested bytes, which a warp's broadcast loads can make exceed
+      // the bytes transferred (160% measured on H100); every other percentage stops at 100.
+      if (m.name == "gld_efficiency")
+        EXPECT_EQ(m.max_value, std::numeric_limits<double>::infinity()) << m.name;
+      else
+        EXPECT_EQ(m.max_value, 100) << m.name;
     }
     // The formula uses exactly its hardware metrics: evaluable with them, not without one.
     EXPECT_NO_THROW(evaluate_metric(m, all_hw(m, 1.0)));
