@@ -58,6 +58,17 @@ for spec in "$@"; do
   "$bin" run "$spec" -o "$out/$name.json" --force ${GPU_CHECK_ONLY:+--only "$GPU_CHECK_ONLY"} 2>&1 |
     tee "$out/$name.log"
   [ "${PIPESTATUS[0]}" -eq 0 ] || status=1
+  # Against the recorded baseline for this experiment and GPU model, where there is one
+  # (reports/baselines/<experiment>-<gpu>.json, e.g. paper-table2-h100.json).
+  gpu=$(nvidia-smi --query-gpu=name --format=csv,noheader 2>/dev/null | head -1 |
+    grep -o -i -E 'h100|h200|a100|l40s?' | head -1 | tr 'A-Z' 'a-z')
+  baseline=reports/baselines/$name-$gpu.json
+  if [ -n "$gpu" ] && [ -f "$baseline" ]; then
+    step "compare $name against $baseline"
+    "$bin" compare "$baseline" "$out/$name.json" -o "$out/$name-compare.md" 2>&1 |
+      tee "$out/$name-compare.log"
+    [ "${PIPESTATUS[0]}" -eq 0 ] || status=1
+  fi
 done
 echo "gpu-check: status $status"
 exit $status
