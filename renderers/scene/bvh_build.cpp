@@ -304,7 +304,7 @@ Bvh build_bvh(const Scene& scene) {
       sub_leaves[size_t(i)] = sub.leaves;
     }
     for (size_t i = 0; i < subtrees.size(); ++i) {
-      // Local node j > 0 goes to offset + j - 1; the local root replaces the placeholder.
+      // Local node j > 0 goes to offset + j - 1; the local root fills the slot its parent reserved.
       const uint32_t offset = uint32_t(bvh.nodes.size());
       const auto relocate = [&](BvhNode n) {
         if (n.count == 0) n.first = offset + n.first - 1;

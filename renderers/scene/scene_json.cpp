@@ -1268,7 +1268,7 @@ class SceneReader {
       return;
     }
     object_entries_ += ft.widths.size();
-    // Every row keeps its index, rejected ones as a placeholder, so face indices stay right.
+    // Every row keeps its index (a rejected one as an unusable entry), so face indices stay right.
     std::vector<Vec3f> positions;
     positions.reserve(vt.widths.size());
     std::vector<bool> usable(vt.widths.size(), false);
