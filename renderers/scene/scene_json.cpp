@@ -1066,13 +1066,19 @@ class SceneReader {
         auto position = vec_field("position", true);
         auto d = direction_field("direction", true);
         auto angle = read_double_field(f, "angle", {0, 180, true, true}, log_, true);
-        std::optional<double> inner = angle;
+        // The inner angle defaults to the outer one (no falloff band). Plain values, not an
+        // optional copy, which g++ 12 misreads as maybe-uninitialized.
+        bool inner_ok = angle.has_value();
+        double inner_degrees = angle.value_or(0.0);
         if (f.has("falloff_start")) {
-          inner = read_double_field(f, "falloff_start", {0, 180, false, true}, log_, false);
-          if (inner && angle && *inner > *angle) {
+          const auto start =
+              read_double_field(f, "falloff_start", {0, 180, false, true}, log_, false);
+          inner_ok = start.has_value();
+          inner_degrees = start.value_or(0.0);
+          if (start && angle && *start > *angle) {
             log_.add(f.path("falloff_start"),
                      "must not exceed angle (" + format_value(*angle) + " degrees)");
-            inner.reset();
+            inner_ok = false;
           }
         } else {
           f.optional("falloff_start");
@@ -1080,8 +1086,8 @@ class SceneReader {
         if (position) light.position = to_float(*position);
         if (d) light.direction = to_float(unit_direction(*d));
         if (angle) light.cos_outer = cos_degrees(*angle);
-        if (inner) light.cos_inner = cos_degrees(*inner);
-        ok &= position && d && angle && inner;
+        if (inner_ok) light.cos_inner = cos_degrees(inner_degrees);
+        ok &= position && d && angle && inner_ok;
       } else if (type == "area") {
         light.kind = LightKind::Area;
         ok &= read_area_light(f, &light);

@@ -206,7 +206,9 @@ TEST_F(RunTest, KilledWithSigkillThenResumedGivesTheSameRecords) {
   for (const std::string& id : got) EXPECT_EQ(got.count(id), 1u) << id;
   // The points recorded before the kill were kept as they were, not run again.
   for (const json& r : done.records)
-    if (before.count(r["id"])) EXPECT_EQ(r, before[r["id"]]) << r["id"];
+    if (before.count(r["id"])) {
+      EXPECT_EQ(r, before[r["id"]]) << r["id"];
+    }
   EXPECT_EQ(done.header["environment"]["resumed"].size(), 1u);
 
   // Resuming a finished run runs nothing.

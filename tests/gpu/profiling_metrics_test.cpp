@@ -186,8 +186,9 @@ TEST(CollectorFailures, PaperListMatchesTheCatalogsPassCount) {
   ASSERT_EQ(p.result.status, "ok") << p.result.reason;
   ChipMetricCheck host = check_metrics_for_chip("GH100", {"paper"});
   const std::string gpu = query_gpus().devices.front().name;
-  if (host.ok && (gpu.find("H100") != std::string::npos || gpu.find("H200") != std::string::npos))
+  if (host.ok && (gpu.find("H100") != std::string::npos || gpu.find("H200") != std::string::npos)) {
     EXPECT_EQ(p.result.passes, host.passes);
+  }
   EXPECT_EQ(p.result.values.size(), expand_metric_list("paper").size());
 }
 

@@ -103,7 +103,9 @@ TEST(SphereIntersection, GrazingRayTouchesOrMissesWithoutNan) {
   const Vec4f s{0, 1, 5, 1};
   double t = 0;
   const bool hit = intersect_sphere<Fp64>(s, ray_d({0, 0, 0}, {0, 0, 1}), false, 1e30, &t);
-  if (hit) EXPECT_TRUE(std::isfinite(t));
+  if (hit) {
+    EXPECT_TRUE(std::isfinite(t));
+  }
   EXPECT_FALSE(intersect_sphere<Fp64>(s, ray_d({0, -1e-9, 0}, {0, 0, 1}), false, 1e30, &t));
 }
 
