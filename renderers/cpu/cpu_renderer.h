@@ -26,7 +26,6 @@ class CpuRenderer final : public Renderer {
 
   void prepare(const Scene& scene, const RenderSettings& settings) override {
     NvtxRange range(std::string(name_) + " prepare");
-    scene_ = &scene;
     view_ = scene.view();
     settings_ = settings;
     width_ = settings.width ? settings.width : scene.camera.width;
@@ -83,7 +82,6 @@ class CpuRenderer final : public Renderer {
   }
 
   const char* name_;
-  const Scene* scene_ = nullptr;
   SceneView view_;
   Bvh bvh_;  // BvhAccel only: what view_'s bvh_* fields point into
   RenderSettings settings_;

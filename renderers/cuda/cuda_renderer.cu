@@ -28,7 +28,6 @@ CudaRenderer::~CudaRenderer() {
 void CudaRenderer::prepare(const Scene& scene, const RenderSettings& settings) {
   NvtxRange range(name_ + " prepare");
   require_cuda_device(name_);
-  host_scene_ = &scene;
   settings_ = settings;
   width_ = settings.width ? settings.width : scene.camera.width;
   height_ = settings.height ? settings.height : scene.camera.height;

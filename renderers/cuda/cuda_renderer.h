@@ -30,7 +30,6 @@ class CudaRenderer : public Renderer {
 
   const std::string name_;
   DeviceScene scene_;
-  const Scene* host_scene_ = nullptr;
   RenderSettings settings_;
   uint32_t width_ = 0, height_ = 0;
   DeviceBuffer<DevicePixel> framebuffer_;
