@@ -10,7 +10,9 @@
 namespace raylab {
 namespace {
 
-__global__ void render_baseline(SceneView scene, PixelJob job) {
+// The scene through a device pointer, as in cuda-fixed (whose comment says why).
+__global__ void render_baseline(const SceneView* scene_ptr, PixelJob job) {
+  const SceneView& scene = *scene_ptr;
   const uint32_t x = blockIdx.x * blockDim.x + threadIdx.x;
   const uint32_t y = blockIdx.y * blockDim.y + threadIdx.y;
   if (x >= job.width || y >= job.height) return;
@@ -38,13 +40,13 @@ class CudaBaseline final : public CudaRenderer {
   CudaBaseline() : CudaRenderer("cuda-baseline") {}
 
  private:
-  void prepare_variant() override {
+  void prepare_variant(const Scene& /*scene*/) override {
     set_recursion_stack(name_, settings_.max_depth, render_baseline);
   }
   void launch() override {
     render_baseline<<<paper_grid(width_, height_), paper_block()>>>(
-        scene_.view(), PixelJob{width_, height_, settings_.spp, settings_.max_depth, settings_.seed,
-                                framebuffer_.get(), ray_counter_.get()});
+        scene_.device_view(), PixelJob{width_, height_, settings_.spp, settings_.max_depth,
+                                       settings_.seed, framebuffer_.get(), ray_counter_.get()});
     RAYLAB_CUDA_CHECK_LAUNCH("render_baseline");
   }
 };

@@ -8,12 +8,18 @@
 namespace raylab {
 namespace {
 
-__global__ void render_fixed(SceneView scene, PixelJob job) {
+// The scene comes as a pointer to a device-memory SceneView, as the paper's kernel took its
+// arrays. Not as a by-value kernel parameter bound to the recursive trace's reference: CUDA 13.0's
+// ptxas at -O1 and above miscompiles that (issue 5, measured on H100 and H200): from the second
+// sample on, at depth 3 and more, 1.6% of the rays are lost and 3% of the pixels are wrong,
+// while -O0, a pointer to device memory, or a forced local copy are all exact.
+// The agreement tests with several samples at depth 3+ (tests/gpu/cuda_variants_test.cpp) catch it.
+__global__ void render_fixed(const SceneView* scene, PixelJob job) {
   const uint32_t x = blockIdx.x * blockDim.x + threadIdx.x;
   const uint32_t y = blockIdx.y * blockDim.y + threadIdx.y;
   if (x >= job.width || y >= job.height) return;
   uint64_t rays = 0;
-  const Vec3f c = render_pixel<Fp32>(scene, job.width, job.height, x, y, job.spp, job.max_depth,
+  const Vec3f c = render_pixel<Fp32>(*scene, job.width, job.height, x, y, job.spp, job.max_depth,
                                      job.seed, &rays);
   job.framebuffer[size_t(y) * job.width + x] = {c.x, c.y, c.z};
   add_rays(job.ray_counter, rays);
@@ -24,11 +30,13 @@ class CudaFixed final : public CudaRenderer {
   CudaFixed() : CudaRenderer("cuda-fixed") {}
 
  private:
-  void prepare_variant() override { set_recursion_stack(name_, settings_.max_depth, render_fixed); }
+  void prepare_variant(const Scene& /*scene*/) override {
+    set_recursion_stack(name_, settings_.max_depth, render_fixed);
+  }
   void launch() override {
     render_fixed<<<paper_grid(width_, height_), paper_block()>>>(
-        scene_.view(), PixelJob{width_, height_, settings_.spp, settings_.max_depth, settings_.seed,
-                                framebuffer_.get(), ray_counter_.get()});
+        scene_.device_view(), PixelJob{width_, height_, settings_.spp, settings_.max_depth,
+                                       settings_.seed, framebuffer_.get(), ray_counter_.get()});
     RAYLAB_CUDA_CHECK_LAUNCH("render_fixed");
   }
 };

@@ -11,8 +11,10 @@ namespace {
 
 constexpr uint32_t kIterativeMaxDepth = 10;
 
+// The scene through a device pointer, as in cuda-fixed (whose comment says why).
 template <int Depth>
-__global__ void render_iterative(SceneView scene, PixelJob job) {
+__global__ void render_iterative(const SceneView* scene_ptr, PixelJob job) {
+  const SceneView& scene = *scene_ptr;
   constexpr int kNodes = 1 << Depth;  // nodes 1 .. kNodes-1; slot 0 unused, as in the paper
   const uint32_t x = blockIdx.x * blockDim.x + threadIdx.x;
   const uint32_t y = blockIdx.y * blockDim.y + threadIdx.y;
@@ -69,7 +71,7 @@ __global__ void render_iterative(SceneView scene, PixelJob job) {
 }
 
 template <int Depth>
-void launch_depth(uint32_t depth, const SceneView& scene, const PixelJob& job) {
+void launch_depth(uint32_t depth, const SceneView* scene, const PixelJob& job) {
   if constexpr (Depth <= int(kIterativeMaxDepth)) {
     if (depth == uint32_t(Depth)) {
       render_iterative<Depth><<<paper_grid(job.width, job.height), paper_block()>>>(scene, job);
@@ -88,14 +90,14 @@ class CudaIterative final : public CudaRenderer {
   CudaIterative() : CudaRenderer("cuda-iterative") {}
 
  private:
-  void prepare_variant() override {
+  void prepare_variant(const Scene& /*scene*/) override {
     if (settings_.max_depth < 1 || settings_.max_depth > kIterativeMaxDepth)
       throw UnsupportedScene("cuda-iterative is compiled for depths 1 to " +
                              std::to_string(kIterativeMaxDepth) + ", not " +
                              std::to_string(settings_.max_depth));
   }
   void launch() override {
-    launch_depth<1>(settings_.max_depth, scene_.view(),
+    launch_depth<1>(settings_.max_depth, scene_.device_view(),
                     PixelJob{width_, height_, settings_.spp, settings_.max_depth, settings_.seed,
                              framebuffer_.get(), ray_counter_.get()});
   }

@@ -20,6 +20,7 @@ void DeviceScene::upload(const Scene& scene) {
   view_.triangle_material = triangle_material_.get();
   view_.materials = materials_.get();
   view_.lights = lights_.get();
+  device_view_.upload(std::vector<SceneView>{view_});
 }
 
 size_t DeviceScene::bytes() const {

@@ -11,6 +11,9 @@ class DeviceScene {
  public:
   void upload(const Scene& scene);
   const SceneView& view() const { return view_; }
+  // The same view in device memory, for kernels that must not take its address as a kernel
+  // parameter (cuda_fixed.cu says why).
+  const SceneView* device_view() const { return device_view_.get(); }
   size_t bytes() const;
 
  private:
@@ -22,6 +25,7 @@ class DeviceScene {
   DeviceBuffer<Material> materials_;
   DeviceBuffer<Light> lights_;
   SceneView view_;
+  DeviceBuffer<SceneView> device_view_;
 };
 
 }  // namespace raylab
