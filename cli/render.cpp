@@ -62,7 +62,14 @@ void run_render(const RenderOptions& o) {
               settings.width, settings.height, settings.spp, settings.max_depth,
               static_cast<unsigned long long>(settings.seed), o.scene.c_str(),
               describe_features(scene.features()).c_str());
-  std::printf("prepare: %.3f ms\nrender:  %.3f ms wall", prepare_ms, stats.render_ms);
+  std::printf("prepare: %.3f ms", prepare_ms);
+  const PrepareStats prepared = renderer->prepare_stats();
+  if (!prepared.accel.empty())
+    std::printf(" (%s build %.3f ms, %llu nodes, %.1f MiB)", prepared.accel.c_str(),
+                prepared.accel_build_ms, static_cast<unsigned long long>(prepared.accel_nodes),
+                double(prepared.accel_bytes) / (1 << 20));
+  if (!prepared.kernel.empty()) std::printf("\nkernel:  %s", prepared.kernel.c_str());
+  std::printf("\nrender:  %.3f ms wall", stats.render_ms);
   if (stats.kernel_ms >= 0) std::printf(", %.3f ms in kernels", stats.kernel_ms);
   std::printf("\nrays:    %llu (%.3f Mrays/s)\n", static_cast<unsigned long long>(stats.rays),
               seconds > 0 ? double(stats.rays) / seconds / 1e6 : 0.0);

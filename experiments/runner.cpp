@@ -193,6 +193,13 @@ json run_point(const Point& p, PointContext& ctx) {
     auto prepare_start = Clock::now();
     renderer->prepare(scene, p.settings);
     rec["prepare_ms"] = ms_since(prepare_start);
+    const PrepareStats prepared = renderer->prepare_stats();
+    if (!prepared.accel.empty())
+      rec["accel"] = {{"builder", prepared.accel},
+                      {"build_ms", prepared.accel_build_ms},
+                      {"nodes", prepared.accel_nodes},
+                      {"bytes", prepared.accel_bytes}};
+    if (!prepared.kernel.empty()) rec["kernel"] = prepared.kernel;
 
     Image image;
     auto point_start = Clock::now();

@@ -29,6 +29,16 @@ struct RenderStats {
   uint64_t rays = 0;      // camera + secondary + shadow rays traced
 };
 
+// What prepare() did besides the upload, for variants with an acceleration structure or a
+// choice of kernels; recorded beside the timings.
+struct PrepareStats {
+  std::string accel;           // e.g. "sah-cpu", "lbvh-gpu"; empty without one
+  double accel_build_ms = -1;  // the acceleration structure's build alone
+  uint64_t accel_nodes = 0;
+  uint64_t accel_bytes = 0;
+  std::string kernel;  // the kernel chosen for the scene, where the variant chooses
+};
+
 // What a scene asks of a variant that the variant cannot do.
 class UnsupportedScene : public std::runtime_error {
  public:
@@ -42,6 +52,8 @@ class Renderer {
   virtual void prepare(const Scene& scene, const RenderSettings& settings) = 0;
   // The measured work: one frame into `image` (resized to the settings' resolution).
   virtual RenderStats render(Image& image) = 0;
+  // After prepare(): the build and the kernel chosen.
+  virtual PrepareStats prepare_stats() const { return {}; }
 };
 
 }  // namespace raylab

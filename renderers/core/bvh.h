@@ -13,6 +13,7 @@
 #include <cmath>
 #include <cstdint>
 
+#include "features.h"
 #include "intersect.h"
 
 namespace raylab {
@@ -62,6 +63,23 @@ constexpr uint32_t kBvhStackSize = kBvhMaxDepth;
 // relative to the primitive's size and position.
 constexpr float kBvhMargin = 1e-5f;
 
+// A node read. On the device: two 16-byte loads through the read-only path (the tree does not
+// change while a kernel runs), where a plain read may be split into 4-byte loads.
+RAYLAB_HD RAYLAB_INLINE BvhNode load_node(const BvhNode* nodes, uint32_t index) {
+#ifdef __CUDA_ARCH__
+  const float4* p = reinterpret_cast<const float4*>(nodes + index);
+  const float4 a = __ldg(p), b = __ldg(p + 1);
+  BvhNode n;
+  n.lo = Vec3f(a.x, a.y, a.z);
+  n.first = __float_as_uint(a.w);
+  n.hi = Vec3f(b.x, b.y, b.z);
+  n.count = __float_as_uint(b.w);
+  return n;
+#else
+  return nodes[index];
+#endif
+}
+
 RAYLAB_HD RAYLAB_INLINE float bvh_next_up(float x) {
   return nextafterf(x, INFINITY);
 }
@@ -110,7 +128,10 @@ struct BvhRay {
   }
 };
 
-struct BvhAccel {
+// Features: the scene features the traversal is compiled for (features.h); without triangles
+// every primitive is a sphere and the triangle test is not compiled in.
+template <uint32_t Features = kAllFeatures>
+struct BvhAccelT {
   // Primitive `prim` against the ray, with BruteForce's rules; t in (0, t_max) into *t.
   template <typename P>
   RAYLAB_HD RAYLAB_INLINE static bool test_primitive(const SceneView& scene,
@@ -118,7 +139,7 @@ struct BvhAccel {
                                                      uint32_t prim, typename P::Real t_max,
                                                      typename P::Real* t) {
     if (prim == ray.origin_prim && (prim >= scene.sphere_count || !ray.origin_inside)) return false;
-    if (prim < scene.sphere_count)
+    if (!has_feature(Features, kFeatureTriangles) || prim < scene.sphere_count)
       return intersect_sphere<P>(scene.spheres[prim], ray, prim == ray.origin_prim, t_max, t);
     const Vec3u tri = scene.triangles[prim - scene.sphere_count];
     return intersect_triangle<P>(scene.vertices[tri.x], scene.vertices[tri.y],
@@ -130,7 +151,7 @@ struct BvhAccel {
                                                  const Ray<typename P::Real>& ray,
                                                  typename P::Real t_max) {
     using T = typename P::Real;
-    if (scene.bvh_node_count == 0) return BruteForce::closest<P>(scene, ray, t_max);
+    if (scene.bvh_node_count == 0) return BruteForce::template closest<P>(scene, ray, t_max);
     const BvhNode* nodes = scene.bvh_nodes;
     const BvhRay<T> box_ray(ray);
     Hit<T> hit{t_max, kNoPrimitive};
@@ -141,10 +162,10 @@ struct BvhAccel {
     T stack_entry[kBvhStackSize];
     uint32_t sp = 0;
     T entry;
-    if (!box_ray.hits(nodes[0], hit.t, &entry)) return hit;
+    if (!box_ray.hits(load_node(nodes, 0), hit.t, &entry)) return hit;
     uint32_t node = 0;
     for (;;) {
-      const BvhNode& n = nodes[node];
+      const BvhNode n = load_node(nodes, node);
       if (n.count > 0) {
         for (uint32_t k = 0; k < n.count; ++k) {
           const uint32_t prim = scene.bvh_prims[n.first + k];
@@ -158,8 +179,8 @@ struct BvhAccel {
       } else {
         const uint32_t left = n.first, right = n.first + 1;
         T entry_l, entry_r;
-        const bool hit_l = box_ray.hits(nodes[left], hit.t, &entry_l);
-        const bool hit_r = box_ray.hits(nodes[right], hit.t, &entry_r);
+        const bool hit_l = box_ray.hits(load_node(nodes, left), hit.t, &entry_l);
+        const bool hit_r = box_ray.hits(load_node(nodes, right), hit.t, &entry_r);
         if (hit_l && hit_r) {
           const bool left_first = entry_l <= entry_r;
           stack_node[sp] = left_first ? right : left;
@@ -193,16 +214,16 @@ struct BvhAccel {
   RAYLAB_HD static bool occluded(const SceneView& scene, const Ray<typename P::Real>& ray,
                                  typename P::Real t_max) {
     using T = typename P::Real;
-    if (scene.bvh_node_count == 0) return BruteForce::occluded<P>(scene, ray, t_max);
+    if (scene.bvh_node_count == 0) return BruteForce::template occluded<P>(scene, ray, t_max);
     const BvhNode* nodes = scene.bvh_nodes;
     const BvhRay<T> box_ray(ray);
     uint32_t stack[kBvhStackSize];
     uint32_t sp = 0;
     T entry;
-    if (!box_ray.hits(nodes[0], t_max, &entry)) return false;
+    if (!box_ray.hits(load_node(nodes, 0), t_max, &entry)) return false;
     uint32_t node = 0;
     for (;;) {
-      const BvhNode& n = nodes[node];
+      const BvhNode n = load_node(nodes, node);
       if (n.count > 0) {
         for (uint32_t k = 0; k < n.count; ++k) {
           T t;
@@ -211,8 +232,8 @@ struct BvhAccel {
       } else {
         const uint32_t left = n.first, right = n.first + 1;
         T entry_l, entry_r;
-        const bool hit_l = box_ray.hits(nodes[left], t_max, &entry_l);
-        const bool hit_r = box_ray.hits(nodes[right], t_max, &entry_r);
+        const bool hit_l = box_ray.hits(load_node(nodes, left), t_max, &entry_l);
+        const bool hit_r = box_ray.hits(load_node(nodes, right), t_max, &entry_r);
         if (hit_l && hit_r) {
           const bool left_first = entry_l <= entry_r;
           stack[sp++] = left_first ? right : left;
@@ -230,5 +251,7 @@ struct BvhAccel {
     return false;
   }
 };
+
+using BvhAccel = BvhAccelT<>;
 
 }  // namespace raylab

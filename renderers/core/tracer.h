@@ -1,7 +1,9 @@
 // The shading model (docs/model.md): a Whitted-style tracer with Blinn-Phong local shading,
 // shadow rays, stratified area lights, reflection and refraction up to a maximum depth, and
 // glossy perturbation of both. One source for every variant: P picks the arithmetic
-// (precision.h), Accel the intersection structure (BruteForce, or a BVH).
+// (precision.h), Accel the intersection structure (BruteForce, or a BVH), Features the scene
+// features the code is compiled for (features.h): a kernel specialised for a scene without
+// refraction or triangles carries no code for them, and gives the same image.
 //
 // The ray tree: node 1 is the camera ray, node 2n the reflection of n and 2n+1 its refraction.
 // The node number keys the random numbers, so the recursive tracer (trace) and the iterative
@@ -9,6 +11,7 @@
 #pragma once
 
 #include "camera.h"
+#include "features.h"
 #include "intersect.h"
 #include "rng.h"
 
@@ -34,10 +37,17 @@ RAYLAB_HD RAYLAB_INLINE Vec3<T> combine(const NodeShading<T>& n, const Vec3<T>& 
   return c;
 }
 
-template <typename P, typename Accel = BruteForce>
+template <typename P, typename Accel = BruteForce, uint32_t Features = kAllFeatures>
 struct Tracer {
   using T = typename P::Real;
   using Lit = typename P::Lit;
+  static constexpr bool kTriangles = has_feature(Features, kFeatureTriangles);
+  static constexpr bool kReflection = has_feature(Features, kFeatureReflection);
+  static constexpr bool kRefraction = has_feature(Features, kFeatureRefraction);
+  static constexpr bool kGlossy = has_feature(Features, kFeatureGlossy);
+  static constexpr bool kDirectional = has_feature(Features, kFeatureDirectionalLight);
+  static constexpr bool kSpot = has_feature(Features, kFeatureSpotLight);
+  static constexpr bool kArea = has_feature(Features, kFeatureAreaLight);
 
   const SceneView& scene;
   RngKey key;
@@ -57,6 +67,60 @@ struct Tracer {
     return combine(n, reflected, refracted);
   }
 
+  // Iterative form with no ray tree: each ray carries the product of the weights on its path
+  // (combine() is linear: c = local (1 - kt) + kr c_reflected + kt c_refracted), so its local
+  // colour is added to the pixel at once, scaled by that weight. Depth first: the reflected
+  // child is followed, the refracted one waits on a stack of at most max_depth - 1 entries,
+  // which a scene without refraction never uses. Same rays, same node numbers, so the same
+  // random numbers as trace(); the sum is only reassociated (float rounding).
+  template <uint32_t kMaxPending>
+  RAYLAB_HD Vec3<T> trace_weighted(const Ray<T>& camera_ray) {
+    struct Pending {
+      Ray<T> ray;
+      T weight;
+      uint32_t depth, node;
+    };
+    Pending pending[kRefraction ? kMaxPending : 1];
+    uint32_t waiting = 0;
+    Vec3<T> colour{};
+    Ray<T> ray = camera_ray;
+    T weight = T(1);
+    uint32_t depth = 1, node = 1;
+    for (;;) {
+      const NodeShading<T> n = shade_node(ray, depth, node);
+      if (!n.hit) {
+        colour += n.local * weight;
+      } else {
+        colour += n.local * (weight * (T(1) - n.kt));
+        if (kRefraction && n.kt > T(0)) {
+          if (n.kr > T(0)) {
+            pending[waiting++] = {n.refracted, weight * n.kt, depth + 1, 2 * node + 1};
+          } else {
+            ray = n.refracted;
+            weight *= n.kt;
+            ++depth;
+            node = 2 * node + 1;
+            continue;
+          }
+        }
+        if (n.kr > T(0)) {
+          ray = n.reflected;
+          weight *= n.kr;
+          ++depth;
+          node = 2 * node;
+          continue;
+        }
+      }
+      if (!kRefraction || waiting == 0) break;
+      const Pending& next = pending[--waiting];
+      ray = next.ray;
+      weight = next.weight;
+      depth = next.depth;
+      node = next.node;
+    }
+    return colour;
+  }
+
   // One node: closest hit, local shading, and the child rays (weights zero past max_depth).
   RAYLAB_HD NodeShading<T> shade_node(const Ray<T>& ray, uint32_t depth, uint32_t node) {
     NodeShading<T> out;
@@ -71,7 +135,7 @@ struct Tracer {
     const Vec3<T> p = ray.origin + ray.dir * hit.t;
     Vec3<T> normal;
     uint32_t material;
-    const bool is_sphere = hit.prim < scene.sphere_count;
+    const bool is_sphere = !kTriangles || hit.prim < scene.sphere_count;
     if (is_sphere) {
       const Vec4f s = scene.spheres[hit.prim];
       normal = (p - Vec3<T>(T(s.x), T(s.y), T(s.z))) * (T(1) / T(s.w));
@@ -93,15 +157,15 @@ struct Tracer {
 
     if (depth >= max_depth) return out;
     const Vec3<T> mirror = ray.dir - n * (T(2) * dot(ray.dir, n));
-    if (m.reflectivity > 0) {
+    if (kReflection && m.reflectivity > 0) {
       out.kr = T(m.reflectivity);
       Vec3<T> dir = mirror;
-      if (m.glossiness > 0)
+      if (kGlossy && m.glossiness > 0)
         dir = perturb(mirror, n, T(m.glossiness), node, Purpose::GlossyReflection, true);
       // A reflected ray stays on the arrival side: inside a sphere it reflects back inside.
       out.reflected = spawn(p, dir, hit.prim, is_sphere && !front);
     }
-    if (m.transparency > 0) {
+    if (kRefraction && m.transparency > 0) {
       out.kt = T(m.transparency);
       // Entering: eta = 1/ior; leaving: eta = ior (the paper's 1.1 is the default ior).
       const T eta = front ? T(1) / T(m.ior) : T(m.ior);
@@ -112,7 +176,7 @@ struct Tracer {
         out.refracted = spawn(p, mirror, hit.prim, is_sphere && !front);
       } else {
         Vec3<T> dir = normalize(ray.dir * eta + n * (eta * cos_i - math_sqrt(k)));
-        if (m.glossy_transparency > 0)
+        if (kGlossy && m.glossy_transparency > 0)
           dir = perturb(dir, n, T(m.glossy_transparency), node, Purpose::GlossyRefraction, false);
         // The refracted ray crosses the surface: entering a sphere it is inside, leaving it
         // is outside.
@@ -152,18 +216,19 @@ struct Tracer {
     const Vec3<T> view = -in_dir;
     for (uint32_t li = 0; li < scene.light_count; ++li) {
       const Light& light = scene.lights[li];
-      const uint32_t n_side = light.kind == LightKind::Area ? light.samples : 1;
+      const bool area = kArea && light.kind == LightKind::Area;
+      const uint32_t n_side = area ? light.samples : 1;
       const T sample_weight = T(1) / T(n_side * n_side);
       for (uint32_t sy = 0; sy < n_side; ++sy) {
         for (uint32_t sx = 0; sx < n_side; ++sx) {
           Vec3<T> to_light;
           T dist = T(3.0e38f);
           Vec3<T> radiance = Vec3<T>(light.color) * T(light.intensity);
-          if (light.kind == LightKind::Directional) {
+          if (kDirectional && light.kind == LightKind::Directional) {
             to_light = -Vec3<T>(light.direction);
           } else {
             Vec3<T> target(light.position);
-            if (light.kind == LightKind::Area) {
+            if (area) {
               // Stratified: one jittered sample in each of the n x n cells (the paper stepped
               // y by the x index and divided the blocked count by n instead of n*n).
               const Random4 r =
@@ -176,8 +241,8 @@ struct Tracer {
             const Vec3<T> d = target - p;
             dist = length(d);
             to_light = d * (T(1) / dist);
-            if (light.kind != LightKind::Area) radiance = radiance * (T(1) / (dist * dist));
-            if (light.kind == LightKind::Spot) {
+            if (!area) radiance = radiance * (T(1) / (dist * dist));
+            if (kSpot && light.kind == LightKind::Spot) {
               const T cos_a = -dot(to_light, Vec3<T>(light.direction));
               const T lo = T(light.cos_outer), hi = T(light.cos_inner);
               T s = hi > lo ? (cos_a - lo) / (hi - lo) : (cos_a >= hi ? T(1) : T(0));
@@ -206,9 +271,16 @@ struct Tracer {
   }
 };
 
+// The deepest path trace_weighted() is compiled for (its refraction stack holds depth - 1 rays).
+constexpr uint32_t kWeightedMaxDepth = 16;
+
+// How a sample's ray tree is walked: the recursion of the paper, or trace_weighted().
+enum class PathWalk { Recursive, Weighted };
+
 // One pixel: the mean of its samples. The same function for every variant that renders a
 // pixel per thread.
-template <typename P, typename Accel = BruteForce>
+template <typename P, typename Accel = BruteForce, uint32_t Features = kAllFeatures,
+          PathWalk Walk = PathWalk::Recursive>
 RAYLAB_HD Vec3<typename P::Real> render_pixel(const SceneView& scene, uint32_t width,
                                               uint32_t height, uint32_t x, uint32_t y, uint32_t spp,
                                               uint32_t max_depth, uint64_t seed, uint64_t* rays) {
@@ -216,8 +288,12 @@ RAYLAB_HD Vec3<typename P::Real> render_pixel(const SceneView& scene, uint32_t w
   Vec3<T> sum{};
   for (uint32_t s = 0; s < spp; ++s) {
     const RngKey key{seed, y * width + x, s};
-    Tracer<P, Accel> tracer(scene, key, max_depth);
-    sum += tracer.trace(camera_ray<P>(scene.camera, width, height, x, y, spp, key), 1, 1);
+    Tracer<P, Accel, Features> tracer(scene, key, max_depth);
+    const Ray<T> ray = camera_ray<P>(scene.camera, width, height, x, y, spp, key);
+    if constexpr (Walk == PathWalk::Weighted)
+      sum += tracer.template trace_weighted<kWeightedMaxDepth>(ray);
+    else
+      sum += tracer.trace(ray, 1, 1);
     *rays += tracer.rays;
   }
   return sum * (T(1) / T(spp));

@@ -40,6 +40,17 @@ class CpuRenderer final : public Renderer {
   // Wall time of the acceleration structure's build in the last prepare(); 0 without one.
   double accel_build_ms() const { return bvh_.build_ms; }
   const Bvh& bvh() const { return bvh_; }
+  PrepareStats prepare_stats() const override {
+    PrepareStats stats;
+    if constexpr (std::is_same_v<Accel, BvhAccel>) {
+      stats.accel = "sah-cpu";
+      stats.accel_build_ms = bvh_.build_ms;
+      stats.accel_nodes = bvh_.nodes.size();
+      stats.accel_bytes =
+          bvh_.nodes.size() * sizeof(BvhNode) + bvh_.prims.size() * sizeof(uint32_t);
+    }
+    return stats;
+  }
 
   RenderStats render(Image& image) override {
     NvtxRange range(std::string(name_) + " render");
