@@ -11,7 +11,7 @@ if [ ! -x "$sanitizer" ]; then
   exit 1
 fi
 status=0
-for variant in cuda-baseline cuda-fixed cuda-iterative cuda-shared; do
+for variant in ${SANITIZE_VARIANTS:-cuda-baseline cuda-fixed cuda-iterative cuda-shared cuda-bvh}; do
   for tool in memcheck racecheck; do
     for scene in scenes/paper-figure1.json scenes/paper-benchmark.json; do
       log=$(mktemp)

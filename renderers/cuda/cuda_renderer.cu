@@ -39,7 +39,7 @@ void CudaRenderer::prepare(const Scene& scene, const RenderSettings& settings) {
   }
   if (!start_) RAYLAB_CUDA_CHECK(cudaEventCreate(&start_));
   if (!stop_) RAYLAB_CUDA_CHECK(cudaEventCreate(&stop_));
-  prepare_variant();
+  prepare_variant(scene);
   RAYLAB_CUDA_CHECK(cudaDeviceSynchronize());
 }
 

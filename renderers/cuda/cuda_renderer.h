@@ -26,7 +26,7 @@ class CudaRenderer : public Renderer {
   // Launch the render kernel(s) on the default stream; checked by the caller.
   virtual void launch() = 0;
   // Called at the end of prepare(), once the scene is on the device.
-  virtual void prepare_variant() {}
+  virtual void prepare_variant(const Scene& /*scene*/) {}
 
   const std::string name_;
   DeviceScene scene_;

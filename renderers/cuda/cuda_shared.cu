@@ -84,7 +84,7 @@ class CudaShared final : public CudaRenderer {
   CudaShared() : CudaRenderer("cuda-shared") {}
 
  private:
-  void prepare_variant() override {
+  void prepare_variant(const Scene& /*scene*/) override {
     layout_ = shared_layout(scene_.view());
     int device = 0, limit = 0;
     RAYLAB_CUDA_CHECK(cudaGetDevice(&device));

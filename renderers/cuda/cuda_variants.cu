@@ -7,12 +7,14 @@ void register_cuda_baseline(Registry& registry);
 void register_cuda_fixed(Registry& registry);
 void register_cuda_iterative(Registry& registry);
 void register_cuda_shared(Registry& registry);
+void register_cuda_bvh(Registry& registry);
 
 void register_cuda_variants(Registry& registry) {
   register_cuda_baseline(registry);
   register_cuda_fixed(registry);
   register_cuda_iterative(registry);
   register_cuda_shared(registry);
+  register_cuda_bvh(registry);
 }
 
 }  // namespace raylab

@@ -48,9 +48,13 @@ TEST_P(CudaAgreement, MatchesCpuBaseline) {
 
 std::vector<Case> cases() {
   std::vector<Case> list;
-  for (const char* v : {"cuda-baseline", "cuda-fixed", "cuda-iterative", "cuda-shared"}) {
+  for (const char* v : {"cuda-baseline", "cuda-fixed", "cuda-iterative", "cuda-shared", "cuda-bvh",
+                        "cuda-bvh-general"}) {
     list.push_back({v, "paper-figure1.json", 3, 1});
+    // Several samples at depth 3 and more: where CUDA 13.0 miscompiled cuda-fixed (issue 5).
+    list.push_back({v, "paper-figure1.json", 5, 3});
     list.push_back({v, "benchmark", 5, 2});
+    list.push_back({v, "benchmark", 3, 3});
     list.push_back({v, "obj-tetra.json", 5, 1});
     for (const char* hard : {"hard/glass-sphere.json", "hard/total-internal-reflection.json",
                              "hard/camera-inside-sphere.json", "hard/grazing-ground.json",
@@ -62,8 +66,10 @@ std::vector<Case> cases() {
 
 INSTANTIATE_TEST_SUITE_P(PaperVariants, CudaAgreement, ::testing::ValuesIn(cases()),
                          [](const auto& info) {
-                           std::string name =
-                               std::string(info.param.variant) + "_" + info.param.scene;
+                           std::string name = std::string(info.param.variant) + "_" +
+                                              info.param.scene + "_d" +
+                                              std::to_string(info.param.depth) + "_spp" +
+                                              std::to_string(info.param.spp);
                            for (char& ch : name)
                              if (!std::isalnum(static_cast<unsigned char>(ch))) ch = '_';
                            return name;
@@ -76,6 +82,29 @@ TEST(CudaVariants, RecursiveVariantsMatchEachOtherClosely) {
   const Image fixed = render_with("cuda-fixed", scene, s);
   EXPECT_TRUE(images_agree(render_with("cuda-iterative", scene, s), fixed));
   EXPECT_TRUE(images_agree(render_with("cuda-shared", scene, s), fixed));
+}
+
+TEST(CudaBvh, PicksTheKernelOfTheScenesFeaturesAndDrawsWhatTheGeneralOneDraws) {
+  RAYLAB_SKIP_WITHOUT_GPU();
+  for (const char* name : {"benchmark", "paper-figure1.json", "obj-tetra.json"}) {
+    SCOPED_TRACE(name);
+    const Scene scene = load(name);
+    const RenderSettings s = small_settings(96, 54, 2, 5);
+    auto renderer = Registry::instance().get("cuda-bvh").create();
+    renderer->prepare(scene, s);
+    const PrepareStats prepared = renderer->prepare_stats();
+    EXPECT_EQ(prepared.accel, "sah-cpu");
+    EXPECT_GE(prepared.accel_build_ms, 0.0);
+    EXPECT_GT(prepared.accel_nodes, 0u);
+    if (std::string(name) == "benchmark") {
+      // Spheres, mirrors and area lights: neither triangle nor refraction code.
+      EXPECT_EQ(prepared.kernel.find("triangles"), std::string::npos) << prepared.kernel;
+      EXPECT_EQ(prepared.kernel.find("refraction"), std::string::npos) << prepared.kernel;
+    }
+    Image specialised;
+    renderer->render(specialised);
+    EXPECT_TRUE(images_agree(specialised, render_with("cuda-bvh-general", scene, s)));
+  }
 }
 
 TEST(CudaVariants, IterativeRefusesDepthItWasNotCompiledFor) {

@@ -1,0 +1,229 @@
+// cuda-bvh: our fast GPU variant, past the paper's conclusion (a BVH, compact records, less
+// global memory traffic):
+//   - the binned-SAH BVH of cpu-bvh (renderers/scene/bvh_build.h): 32-byte nodes read as two
+//     16-byte loads through the read-only path, children adjacent so both boxes of a step are
+//     one 64-byte line, near child first, and shadow rays stop at their first occluder;
+//   - no ray tree and no recursion: each ray carries the product of the weights on its path
+//     (Tracer::trace_weighted), so a path without refraction needs no stack at all;
+//   - one warp shades an 8 x 4 tile of pixels, so its 32 camera rays are neighbours;
+//   - kernels compiled for feature sets (features.h): the scene's features pick, at run time,
+//     the smallest compiled set that covers them, so a spheres-only scene runs no triangle code
+//     and a scene without transparent materials no refraction code. cuda-bvh-general always
+//     runs the kernel compiled for every feature, to measure what the specialisation gains.
+#include <cuda_runtime.h>
+
+#include <cstdlib>
+#include <iterator>
+
+#include "profiling/nvtx.h"
+#include "renderers/core/bvh.h"
+#include "renderers/cuda/paper_kernels.cuh"
+#include "renderers/registry.h"
+#include "renderers/scene/bvh_build.h"
+
+namespace raylab {
+namespace {
+
+// The feature sets a kernel is compiled for, smallest first. Point and directional lights cost
+// one branch and stay in every set.
+constexpr uint32_t kLightsBasic = kFeaturePointLight | kFeatureDirectionalLight;
+constexpr uint32_t kSpheresMirrors =
+    kFeatureSpheres | kFeatureReflection | kLightsBasic | kFeatureAreaLight;  // paper benchmark
+constexpr uint32_t kSpheresAll = kAllFeatures & ~kFeatureTriangles;
+constexpr uint32_t kOpaqueAll = kAllFeatures & ~kFeatureRefraction;
+constexpr uint32_t kFeatureSets[] = {kSpheresMirrors, kSpheresAll, kOpaqueAll, kAllFeatures};
+
+// 8 x 4 pixels per warp, 4 warps per block stacked vertically: a block draws 8 x 16 pixels.
+constexpr uint32_t kTileW = 8, kTileH = 4, kWarpsPerBlock = 4;
+constexpr uint32_t kBlockW = kTileW, kBlockH = kTileH * kWarpsPerBlock;
+
+// Where a warp's tiles come from. Static: one tile per warp, from its block and warp index.
+// Persistent: a grid that fills the GPU once, each warp taking the next tile from a global
+// counter until none are left, so warps whose paths end early take more tiles.
+struct TileQueue {
+  unsigned int* next = nullptr;  // null: static tiles
+  uint32_t tiles_x = 0, tile_count = 0;
+};
+
+template <uint32_t Features>
+__device__ __forceinline__ void render_tile(const SceneView& scene, const PixelJob& job,
+                                            uint32_t tile_x, uint32_t tile_y, uint32_t lane) {
+  const uint32_t x = tile_x * kTileW + lane % kTileW;
+  const uint32_t y = tile_y * kTileH + lane / kTileW;
+  uint64_t rays = 0;
+  if (x < job.width && y < job.height) {
+    const Vec3f c = render_pixel<Fp32, BvhAccelT<Features>, Features, PathWalk::Weighted>(
+        scene, job.width, job.height, x, y, job.spp, job.max_depth, job.seed, &rays);
+    job.framebuffer[size_t(y) * job.width + x] = {c.x, c.y, c.z};
+  }
+  // One atomic per warp instead of per thread.
+  unsigned long long total = rays;
+  for (int offset = 16; offset > 0; offset /= 2)
+    total += __shfl_down_sync(0xffffffffu, total, offset);
+  if (lane == 0 && total) atomicAdd(job.ray_counter, total);
+}
+
+// MinBlocks > 0 asks ptxas for that many resident blocks per SM (fewer registers, more
+// warps to hide latency): an experiment knob, RAYLAB_BVH_MIN_BLOCKS.
+template <uint32_t Features, int MinBlocks>
+__global__ void __launch_bounds__(32 * kWarpsPerBlock, MinBlocks)
+    render_bvh(const SceneView* scene_ptr, PixelJob job, TileQueue queue) {
+  const SceneView& scene = *scene_ptr;
+  const uint32_t lane = threadIdx.x, warp = threadIdx.y;
+  if (!queue.next) {
+    render_tile<Features>(scene, job, blockIdx.x, blockIdx.y * kWarpsPerBlock + warp, lane);
+    return;
+  }
+  for (;;) {
+    unsigned int tile = 0;
+    if (lane == 0) tile = atomicAdd(queue.next, 1u);
+    tile = __shfl_sync(0xffffffffu, tile, 0);
+    if (tile >= queue.tile_count) return;
+    render_tile<Features>(scene, job, tile % queue.tiles_x, tile / queue.tiles_x, lane);
+  }
+}
+
+using Kernel = void (*)(const SceneView*, PixelJob, TileQueue);
+
+template <size_t I = 0>
+Kernel kernel_for(uint32_t features, uint32_t* chosen) {
+  if constexpr (I == std::size(kFeatureSets)) {
+    *chosen = kAllFeatures;
+    return render_bvh<kAllFeatures, 0>;
+  } else {
+    if (covers(kFeatureSets[I], features)) {
+      *chosen = kFeatureSets[I];
+      return render_bvh<kFeatureSets[I], 0>;
+    }
+    return kernel_for<I + 1>(features, chosen);
+  }
+}
+
+// The occupancy experiment, compiled for the paper benchmark's set only.
+Kernel min_blocks_kernel(int min_blocks) {
+  switch (min_blocks) {
+    case 6:
+      return render_bvh<kSpheresMirrors, 6>;
+    case 8:
+      return render_bvh<kSpheresMirrors, 8>;
+    default:
+      return nullptr;
+  }
+}
+
+std::string describe_kernel(uint32_t set) {
+  if (set == kAllFeatures) return "render_bvh<all features>";
+  return "render_bvh<" + describe_features(set) + ">";
+}
+
+int env_int(const char* name, int fallback) {
+  const char* v = std::getenv(name);
+  return v && *v ? std::atoi(v) : fallback;
+}
+
+class CudaBvh final : public CudaRenderer {
+ public:
+  CudaBvh(const char* name, bool specialise) : CudaRenderer(name), specialise_(specialise) {}
+
+ private:
+  void prepare_variant(const Scene& scene) override {
+    {
+      NvtxRange build("bvh build");
+      bvh_ = build_bvh(scene);
+    }
+    {
+      NvtxRange upload("upload bvh");
+      nodes_.upload(bvh_.nodes);
+      prims_.upload(bvh_.prims);
+    }
+    SceneView view = scene_.view();
+    attach_bvh(view, {nodes_.get(), prims_.get(), uint32_t(bvh_.nodes.size())});
+    view_.upload(std::vector<SceneView>{view});
+
+    kernel_set_ = kAllFeatures;
+    kernel_ =
+        specialise_ ? kernel_for(scene.features(), &kernel_set_) : render_bvh<kAllFeatures, 0>;
+    kernel_name_ = describe_kernel(kernel_set_);
+    // Experiment knobs (docs/fast-variants.md records what they measured).
+    if (const int min_blocks = env_int("RAYLAB_BVH_MIN_BLOCKS", 0); min_blocks > 0) {
+      if (kernel_set_ != kSpheresMirrors || !min_blocks_kernel(min_blocks))
+        throw UnsupportedScene(name_ + ": RAYLAB_BVH_MIN_BLOCKS=" + std::to_string(min_blocks) +
+                               " is compiled for 6 or 8, and the spheres-and-mirrors kernel only");
+      kernel_ = min_blocks_kernel(min_blocks);
+      kernel_name_ += " min_blocks " + std::to_string(min_blocks);
+    }
+    persistent_ = env_int("RAYLAB_BVH_PERSISTENT", 0) != 0;
+    queue_ = {};
+    if (persistent_) {
+      tile_counter_.allocate(1);
+      int device = 0, sms = 0, per_sm = 0;
+      RAYLAB_CUDA_CHECK(cudaGetDevice(&device));
+      RAYLAB_CUDA_CHECK(cudaDeviceGetAttribute(&sms, cudaDevAttrMultiProcessorCount, device));
+      RAYLAB_CUDA_CHECK(
+          cudaOccupancyMaxActiveBlocksPerMultiprocessor(&per_sm, kernel_, 32 * kWarpsPerBlock, 0));
+      persistent_blocks_ = uint32_t(sms) * uint32_t(per_sm > 0 ? per_sm : 1);
+      queue_.next = tile_counter_.get();
+      queue_.tiles_x = (width_ + kTileW - 1) / kTileW;
+      queue_.tile_count = queue_.tiles_x * ((height_ + kTileH - 1) / kTileH);
+      kernel_name_ += " persistent";
+    }
+  }
+
+  void launch() override {
+    const dim3 block(32, kWarpsPerBlock);
+    const PixelJob job{width_,
+                       height_,
+                       settings_.spp,
+                       settings_.max_depth,
+                       settings_.seed,
+                       framebuffer_.get(),
+                       ray_counter_.get()};
+    if (persistent_) {
+      RAYLAB_CUDA_CHECK(cudaMemsetAsync(tile_counter_.get(), 0, sizeof(unsigned int)));
+      kernel_<<<persistent_blocks_, block>>>(view_.get(), job, queue_);
+    } else {
+      const dim3 grid((width_ + kBlockW - 1) / kBlockW, (height_ + kBlockH - 1) / kBlockH);
+      kernel_<<<grid, block>>>(view_.get(), job, queue_);
+    }
+    RAYLAB_CUDA_CHECK_LAUNCH("render_bvh");
+  }
+
+  PrepareStats prepare_stats() const override {
+    PrepareStats stats;
+    stats.accel = "sah-cpu";
+    stats.accel_build_ms = bvh_.build_ms;
+    stats.accel_nodes = bvh_.nodes.size();
+    stats.accel_bytes = nodes_.bytes() + prims_.bytes();
+    stats.kernel = kernel_name_;
+    return stats;
+  }
+
+  const bool specialise_;
+  Bvh bvh_;
+  DeviceBuffer<BvhNode> nodes_;
+  DeviceBuffer<uint32_t> prims_;
+  DeviceBuffer<SceneView> view_;  // the scene with its BVH, read through a pointer (cuda_fixed.cu)
+  Kernel kernel_ = nullptr;
+  uint32_t kernel_set_ = kAllFeatures;
+  std::string kernel_name_;
+  bool persistent_ = false;
+  uint32_t persistent_blocks_ = 0;
+  TileQueue queue_;
+  DeviceBuffer<unsigned int> tile_counter_;
+};
+
+}  // namespace
+
+void register_cuda_bvh(Registry& registry) {
+  registry.add({"cuda-bvh",
+                "ours: SAH BVH, iterative weighted paths, warp tiles, kernel specialised to the "
+                "scene's features",
+                Device::Cuda, "fp32", ~0u, kWeightedMaxDepth,
+                [] { return std::make_unique<CudaBvh>("cuda-bvh", true); }});
+  registry.add({"cuda-bvh-general",
+                "cuda-bvh with the kernel compiled for every feature (measures the specialisation)",
+                Device::Cuda, "fp32", ~0u, kWeightedMaxDepth,
+                [] { return std::make_unique<CudaBvh>("cuda-bvh-general", false); }});
+}
+
+}  // namespace raylab

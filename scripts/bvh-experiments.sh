@@ -1,0 +1,38 @@
+#!/usr/bin/env bash
+# What was tried for cuda-bvh's work layout and occupancy (docs/fast-variants.md), rerunnable:
+# the paper's Table 2 workload (1280x720, depth 5, 5 spp) with each experiment knob, 5 frames
+# each, kernel time by CUDA events; then one Nsight Compute profile of the chosen kernel.
+# Usage: scripts/bvh-experiments.sh [RAYLAB_BINARY]   (logs under $OUT when set)
+set -uo pipefail
+cd "$(dirname "$0")/.."
+bin=${1:-build/gpu/raylab}
+out=${OUT:-out/bvh-experiments}
+mkdir -p "$out"
+scene=${SCENE:-scenes/paper-benchmark.json}
+args=(--scene "$scene" --width 1280 --height 720 --spp 5 --depth 5)
+run() {  # label, then environment assignments
+  local label=$1; shift
+  for i in 1 2 3 4 5; do
+    env "$@" "$bin" render "${args[@]}" --variant "${VARIANT:-cuda-bvh}" 2>&1 |
+      grep -o '[0-9.]* ms in kernels' | cut -d' ' -f1
+  done | sort -n | awk -v l="$label" '{a[NR]=$1} END {printf "%-34s median %8.3f ms  min %8.3f ms\n", l, a[int((NR+1)/2)], a[1]}'
+}
+{
+  echo "# cuda-bvh experiments: $(nvidia-smi --query-gpu=name,clocks.sm,clocks.mem --format=csv,noheader 2>/dev/null)"
+  run "static tiles (default)"
+  run "persistent warps" RAYLAB_BVH_PERSISTENT=1
+  run "static, min 6 blocks/SM" RAYLAB_BVH_MIN_BLOCKS=6
+  run "static, min 8 blocks/SM" RAYLAB_BVH_MIN_BLOCKS=8
+  run "persistent, min 6 blocks/SM" RAYLAB_BVH_PERSISTENT=1 RAYLAB_BVH_MIN_BLOCKS=6
+  VARIANT=cuda-bvh-general run "general kernel (all features)"
+  VARIANT=cuda-iterative run "cuda-iterative (paper, same run)"
+  VARIANT=cuda-fixed run "cuda-fixed (paper, same run)"
+} | tee "$out/bvh-experiments.txt"
+if command -v ncu >/dev/null; then
+  ncu --clock-control none -k regex:render_bvh -c 1 --section SpeedOfLight --section Occupancy \
+    --section LaunchStats --section WarpStateStats --section SchedulerStats \
+    --section ComputeWorkloadAnalysis --section MemoryWorkloadAnalysis \
+    "$bin" render "${args[@]}" --variant cuda-bvh >"$out/ncu-cuda-bvh.txt" 2>&1
+  grep -E "Duration|Throughput|Registers|Achieved Occupancy|Theoretical Occupancy|Warp Cycles Per Issued|Issue Slots Busy|Stall|One or More|No Eligible" \
+    "$out/ncu-cuda-bvh.txt" | head -40
+fi
