@@ -51,10 +51,13 @@ RAYLAB_HD RAYLAB_INLINE void attach_bvh(SceneView& scene, const BvhView& bvh) {
   scene.bvh_node_count = bvh.node_count;
 }
 
-// The builder keeps every leaf at depth <= kBvhMaxDepth (root at depth 0), and a traversal holds
-// at most one deferred node per level above the current one, so this stack never overflows.
+// The SAH builder keeps every leaf at depth <= kBvhMaxDepth (root at depth 0), and a traversal
+// holds at most one deferred node per level above the current one, so this stack never
+// overflows. An LBVH (lbvh.h) is deeper: at most 62 levels (30 Morton bits, then 32 bits of
+// position that break ties), so its traversal takes kLbvhStackSize.
 constexpr uint32_t kBvhMaxDepth = 32;
 constexpr uint32_t kBvhStackSize = kBvhMaxDepth;
+constexpr uint32_t kLbvhStackSize = 64;
 
 // Relative widening of the slab interval: covers the rounding of the box test itself (a few
 // ulps of t) and the primitive tests' rounding relative to the distance from the ray origin
@@ -129,8 +132,9 @@ struct BvhRay {
 };
 
 // Features: the scene features the traversal is compiled for (features.h); without triangles
-// every primitive is a sphere and the triangle test is not compiled in.
-template <uint32_t Features = kAllFeatures>
+// every primitive is a sphere and the triangle test is not compiled in. StackSize: at least the
+// tree's depth (kBvhStackSize for the SAH builder's trees, kLbvhStackSize for any).
+template <uint32_t Features = kAllFeatures, uint32_t StackSize = kBvhStackSize>
 struct BvhAccelT {
   // Primitive `prim` against the ray, with BruteForce's rules; t in (0, t_max) into *t.
   template <typename P>
@@ -158,8 +162,8 @@ struct BvhAccelT {
     // A primitive test accepts t < limit: t_max at first (as BruteForce), then the float after
     // the best t, so an equal t is seen and the lower primitive id kept, as BruteForce keeps it.
     T limit = t_max;
-    uint32_t stack_node[kBvhStackSize];
-    T stack_entry[kBvhStackSize];
+    uint32_t stack_node[StackSize];
+    T stack_entry[StackSize];
     uint32_t sp = 0;
     T entry;
     if (!box_ray.hits(load_node(nodes, 0), hit.t, &entry)) return hit;
@@ -217,7 +221,7 @@ struct BvhAccelT {
     if (scene.bvh_node_count == 0) return BruteForce::template occluded<P>(scene, ray, t_max);
     const BvhNode* nodes = scene.bvh_nodes;
     const BvhRay<T> box_ray(ray);
-    uint32_t stack[kBvhStackSize];
+    uint32_t stack[StackSize];
     uint32_t sp = 0;
     T entry;
     if (!box_ray.hits(load_node(nodes, 0), t_max, &entry)) return false;

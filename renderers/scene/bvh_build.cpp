@@ -1,5 +1,7 @@
 #include "renderers/scene/bvh_build.h"
 
+#include "renderers/core/bvh_box.h"
+
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -8,9 +10,6 @@
 namespace raylab {
 namespace {
 
-// Relative padding of every primitive box (see bvh.h on the traversal's own widening): 1e-5 of
-// the largest coordinate magnitude plus 1e-5 of the largest extent, over 100 float ulps of each.
-constexpr float kPadRelative = 1e-5f;
 constexpr uint32_t kBins = 16;
 constexpr uint32_t kMaxLeafSize = 4;
 constexpr uint32_t kParallelFrom = 1u << 16;  // primitives; below, a serial build
@@ -221,35 +220,16 @@ class Builder {
   std::vector<BvhNode>& nodes_;
 };
 
-void pad(Vec3f* lo, Vec3f* hi) {
-  const float magnitude = std::max({std::fabs(lo->x), std::fabs(lo->y), std::fabs(lo->z),
-                                    std::fabs(hi->x), std::fabs(hi->y), std::fabs(hi->z)});
-  const float extent = std::max({hi->x - lo->x, hi->y - lo->y, hi->z - lo->z});
-  // The floor keeps a primitive at the origin from a zero-thickness box.
-  const float p = kPadRelative * (magnitude + extent) + std::numeric_limits<float>::min();
-  *lo = {lo->x - p, lo->y - p, lo->z - p};
-  *hi = {hi->x + p, hi->y + p, hi->z + p};
-}
-
 }  // namespace
 
 void primitive_box(const Scene& scene, uint32_t prim, Vec3f* lo, Vec3f* hi) {
-  const uint32_t spheres = uint32_t(scene.spheres.size());
-  if (prim < spheres) {
-    const Vec4f& s = scene.spheres[prim];
-    const float r = std::fabs(s.w);
-    *lo = {s.x - r, s.y - r, s.z - r};
-    *hi = {s.x + r, s.y + r, s.z + r};
-    // Rounding of centre - r: the padding below is far larger than its half ulp.
-  } else {
-    const Vec3u& t = scene.triangles[prim - spheres];
-    const Vec3f& a = scene.vertices[t.x];
-    const Vec3f& b = scene.vertices[t.y];
-    const Vec3f& c = scene.vertices[t.z];
-    *lo = {std::min({a.x, b.x, c.x}), std::min({a.y, b.y, c.y}), std::min({a.z, b.z, c.z})};
-    *hi = {std::max({a.x, b.x, c.x}), std::max({a.y, b.y, c.y}), std::max({a.z, b.z, c.z})};
-  }
-  pad(lo, hi);
+  // Only the geometry: Scene::view() would also derive the features, O(materials) a call.
+  SceneView geometry;
+  geometry.spheres = scene.spheres.data();
+  geometry.sphere_count = uint32_t(scene.spheres.size());
+  geometry.vertices = scene.vertices.data();
+  geometry.triangles = scene.triangles.data();
+  padded_primitive_box(geometry, prim, lo, hi);
 }
 
 Bvh build_bvh(const Scene& scene) {
@@ -259,10 +239,11 @@ Bvh build_bvh(const Scene& scene) {
   if (count > 0) {
     std::vector<Prim> prims(count);
     Box box, centres;
+    const SceneView view = scene.view();  // once: it derives the features
 #pragma omp parallel for schedule(static)
     for (int64_t i = 0; i < int64_t(count); ++i) {
       Vec3f lo, hi;
-      primitive_box(scene, uint32_t(i), &lo, &hi);
+      padded_primitive_box(view, uint32_t(i), &lo, &hi);
       Prim& p = prims[size_t(i)];
       p.box.lo[0] = lo.x;
       p.box.lo[1] = lo.y;

@@ -1,0 +1,50 @@
+// Primitive boxes as every BVH builder uses them, host (bvh_build.cpp) and device (the GPU
+// LBVH, renderers/cuda/lbvh_build.cu): padded outwards so float rounding in the box test or the
+// primitive test never puts a hit outside its box (bvh.h, kBvhMargin).
+#pragma once
+
+#include <cmath>
+#include <cstdint>
+
+#include "hd.h"
+#include "scene_view.h"
+#include "vec.h"
+
+namespace raylab {
+
+// Relative padding of every primitive box: 1e-5 of the largest coordinate magnitude plus 1e-5
+// of the largest extent, over 100 float ulps of each.
+constexpr float kBoxPadRelative = 1e-5f;
+// The smallest normal float: keeps a primitive at the origin from a zero-thickness box.
+constexpr float kBoxPadFloor = 1.17549435e-38f;
+
+RAYLAB_HD RAYLAB_INLINE void pad_box(Vec3f* lo, Vec3f* hi) {
+  const float magnitude =
+      fmaxf(fmaxf(fmaxf(fabsf(lo->x), fabsf(lo->y)), fmaxf(fabsf(lo->z), fabsf(hi->x))),
+            fmaxf(fabsf(hi->y), fabsf(hi->z)));
+  const float extent = fmaxf(fmaxf(hi->x - lo->x, hi->y - lo->y), hi->z - lo->z);
+  const float p = kBoxPadRelative * (magnitude + extent) + kBoxPadFloor;
+  *lo = Vec3f(lo->x - p, lo->y - p, lo->z - p);
+  *hi = Vec3f(hi->x + p, hi->y + p, hi->z + p);
+}
+
+// Primitive `prim` of the scene (spheres 0..S-1, triangles S..S+T-1), padded.
+RAYLAB_HD RAYLAB_INLINE void padded_primitive_box(const SceneView& scene, uint32_t prim, Vec3f* lo,
+                                                  Vec3f* hi) {
+  if (prim < scene.sphere_count) {
+    const Vec4f s = scene.spheres[prim];
+    const float r = fabsf(s.w);
+    *lo = Vec3f(s.x - r, s.y - r, s.z - r);
+    *hi = Vec3f(s.x + r, s.y + r, s.z + r);
+  } else {
+    const Vec3u t = scene.triangles[prim - scene.sphere_count];
+    const Vec3f a = scene.vertices[t.x], b = scene.vertices[t.y], c = scene.vertices[t.z];
+    *lo = Vec3f(fminf(fminf(a.x, b.x), c.x), fminf(fminf(a.y, b.y), c.y),
+                fminf(fminf(a.z, b.z), c.z));
+    *hi = Vec3f(fmaxf(fmaxf(a.x, b.x), c.x), fmaxf(fmaxf(a.y, b.y), c.y),
+                fmaxf(fmaxf(a.z, b.z), c.z));
+  }
+  pad_box(lo, hi);
+}
+
+}  // namespace raylab
