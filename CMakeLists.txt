@@ -40,6 +40,11 @@ find_package(OpenMP REQUIRED COMPONENTS CXX)
 find_package(GTest REQUIRED)
 find_package(embree 3 CONFIG QUIET)
 set(RAYLAB_HAVE_EMBREE ${embree_FOUND})
+if(RAYLAB_HAVE_EMBREE)
+  message(STATUS "raylab: Embree ${embree_VERSION} found, building cpu-embree")
+else()
+  message(STATUS "raylab: no Embree 3 found (libembree-dev), building without cpu-embree")
+endif()
 find_path(STB_INCLUDE_DIR stb/stb_image_write.h REQUIRED)
 
 # NVTX3 is header-only; take it from the toolkit when there is one, so CPU-only builds still

@@ -3,6 +3,10 @@
 file(GLOB RAYLAB_CORE_SOURCES CONFIGURE_DEPENDS core/*.cpp)
 file(GLOB RAYLAB_SCENE_SOURCES CONFIGURE_DEPENDS scene/*.cpp)
 file(GLOB RAYLAB_CPU_SOURCES CONFIGURE_DEPENDS cpu/*.cpp)
+if(NOT RAYLAB_HAVE_EMBREE)
+  # cpu-embree (cpu_embree.cpp, embree_accel.cpp) needs Embree.
+  list(FILTER RAYLAB_CPU_SOURCES EXCLUDE REGEX "embree[^/]*\\.cpp$")
+endif()
 
 add_library(raylab_renderers STATIC registry.cpp builtin_variants.cpp ${RAYLAB_CORE_SOURCES} ${RAYLAB_SCENE_SOURCES}
                                     ${RAYLAB_CPU_SOURCES})
@@ -15,7 +19,8 @@ if(RAYLAB_HAVE_NVTX)
   target_compile_definitions(raylab_renderers PUBLIC RAYLAB_HAVE_NVTX=1)
 endif()
 if(RAYLAB_HAVE_EMBREE)
-  target_link_libraries(raylab_renderers PRIVATE embree)
+  # PUBLIC: renderers/cpu/embree_accel.h, which tests include, includes Embree's header.
+  target_link_libraries(raylab_renderers PUBLIC embree)
   target_compile_definitions(raylab_renderers PUBLIC RAYLAB_HAVE_EMBREE=1)
 endif()
 

@@ -5,6 +5,9 @@ namespace raylab {
 
 void register_cpu_variants(Registry& registry);
 void register_cpu_bvh(Registry& registry);
+#ifdef RAYLAB_HAVE_EMBREE
+void register_cpu_embree(Registry& registry);
+#endif
 #ifdef RAYLAB_HAVE_CUDA
 void register_cuda_variants(Registry& registry);
 #endif
@@ -12,6 +15,9 @@ void register_cuda_variants(Registry& registry);
 void register_builtin_variants(Registry& registry) {
   register_cpu_variants(registry);
   register_cpu_bvh(registry);
+#ifdef RAYLAB_HAVE_EMBREE
+  register_cpu_embree(registry);
+#endif
 #ifdef RAYLAB_HAVE_CUDA
   register_cuda_variants(registry);
 #endif

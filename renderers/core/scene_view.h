@@ -35,6 +35,11 @@ struct SceneView {
   const BvhNode* bvh_nodes = nullptr;
   const uint32_t* bvh_prims = nullptr;  // primitive ids of the leaves, as in intersect.h
   uint32_t bvh_node_count = 0;
+
+  // A host-only structure, for Accel policies that run on the CPU through a library
+  // (EmbreeAccel, renderers/cpu/embree_accel.h: an RTCScene). Opaque here, null elsewhere;
+  // device code never reads it.
+  const void* host_accel = nullptr;
 };
 
 }  // namespace raylab

@@ -1,6 +1,7 @@
 // The CPU variants: one pixel loop over the shared tracer, single-threaded or OpenMP, in the
-// arithmetic the variant names, over the Accel it names (BruteForce, or BvhAccel: prepare()
-// builds the BVH). A variant file only picks the template arguments.
+// arithmetic the variant names, over the Accel it names (BruteForce; BvhAccel, for which
+// prepare() builds the BVH; EmbreeAccel in embree_accel.h). A variant file only picks the
+// template arguments.
 #pragma once
 
 #include <omp.h>
@@ -19,6 +20,28 @@ namespace raylab {
 
 enum class CpuThreading { Single, OpenMP };
 
+// What prepare() builds for an Accel and attaches to the view the tracer reads. The primary
+// template is for BruteForce: nothing to build. Another Accel specialises it (before its
+// CpuRenderer is instantiated) with the same two members.
+template <typename Accel>
+struct AccelStructure {
+  void build(const Scene&, SceneView&) {}
+  double build_ms() const { return 0; }
+};
+
+// BvhAccel: the binned-SAH BVH, found through the view's bvh_* fields.
+template <>
+struct AccelStructure<BvhAccel> {
+  Bvh bvh;
+
+  void build(const Scene& scene, SceneView& view) {
+    NvtxRange range("bvh build");
+    bvh = build_bvh(scene);
+    attach_bvh(view, bvh.view());
+  }
+  double build_ms() const { return bvh.build_ms; }
+};
+
 template <typename P, CpuThreading Threading, typename Accel = BruteForce>
 class CpuRenderer final : public Renderer {
  public:
@@ -30,16 +53,13 @@ class CpuRenderer final : public Renderer {
     settings_ = settings;
     width_ = settings.width ? settings.width : scene.camera.width;
     height_ = settings.height ? settings.height : scene.camera.height;
-    if constexpr (std::is_same_v<Accel, BvhAccel>) {
-      NvtxRange build("bvh build");
-      bvh_ = build_bvh(scene);
-      attach_bvh(view_, bvh_.view());
-    }
+    accel_.build(scene, view_);
   }
 
   // Wall time of the acceleration structure's build in the last prepare(); 0 without one.
-  double accel_build_ms() const { return bvh_.build_ms; }
-  const Bvh& bvh() const { return bvh_; }
+  double accel_build_ms() const { return accel_.build_ms(); }
+  const AccelStructure<Accel>& accel() const { return accel_; }
+  const Bvh& bvh() const requires std::is_same_v<Accel, BvhAccel> { return accel_.bvh; }
 
   RenderStats render(Image& image) override {
     NvtxRange range(std::string(name_) + " render");
@@ -83,7 +103,7 @@ class CpuRenderer final : public Renderer {
 
   const char* name_;
   SceneView view_;
-  Bvh bvh_;  // BvhAccel only: what view_'s bvh_* fields point into
+  AccelStructure<Accel> accel_;  // what view_'s acceleration fields point into
   RenderSettings settings_;
   uint32_t width_ = 0, height_ = 0;
 };

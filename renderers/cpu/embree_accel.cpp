@@ -1,0 +1,208 @@
+// The RTCScene of cpu-embree and its callbacks (see embree_accel.h for the choices).
+#include "renderers/cpu/embree_accel.h"
+
+#include <chrono>
+#include <cstring>
+#include <limits>
+#include <stdexcept>
+#include <utility>
+
+#include "renderers/scene/bvh_build.h"
+
+namespace raylab {
+namespace {
+
+// The triangle buffers are copied as they are: three floats a vertex, three uint32 a triangle.
+static_assert(sizeof(Vec3f) == 3 * sizeof(float) && sizeof(Vec3u) == 3 * sizeof(uint32_t));
+
+const EmbreeQuery& query_of(const RTCIntersectContext* context) {
+  return *reinterpret_cast<const EmbreeQuery*>(context);
+}
+
+// The sphere boxes are the BVH build's padded ones (bvh_build.h): a float rounding in
+// intersect_sphere cannot put a hit outside them. Read during the build only.
+void sphere_bounds(const RTCBoundsFunctionArguments* args) {
+  const Scene& scene = *static_cast<const Scene*>(args->geometryUserPtr);
+  Vec3f lo, hi;
+  primitive_box(scene, args->primID, &lo, &hi);
+  RTCBounds* b = args->bounds_o;
+  b->lower_x = lo.x;
+  b->lower_y = lo.y;
+  b->lower_z = lo.z;
+  b->upper_x = hi.x;
+  b->upper_y = hi.y;
+  b->upper_z = hi.z;
+}
+
+// intersect.h's test with BruteForce's self-intersection rules: the sphere a ray leaves
+// outwards is skipped, the one it leaves inwards counts with its far root only. True with t in
+// (0, t_max).
+bool sphere_hit(const EmbreeQuery& q, uint32_t prim, float t_max, float* t) {
+  const Ray<float>& ray = *q.ray;
+  const bool self = prim == ray.origin_prim;
+  if (self && !ray.origin_inside) return false;
+  return intersect_sphere<Fp32>(q.scene->spheres[prim], ray, self, t_max, t);
+}
+
+// rtcIntersect1 only: Embree calls with N == 1 (packets would need a ray per lane in the query).
+void sphere_intersect(const RTCIntersectFunctionNArguments* args) {
+  if (args->N != 1 || !args->valid[0]) return;
+  const EmbreeQuery& q = query_of(args->context);
+  RTCRayHit* rh = reinterpret_cast<RTCRayHit*>(args->rayhit);
+  float t;
+  // t < tfar: an equal t keeps the hit found first.
+  if (!sphere_hit(q, args->primID, rh->ray.tfar, &t)) return;
+  rh->ray.tfar = t;
+  rh->hit.Ng_x = rh->hit.Ng_y = rh->hit.Ng_z = 0.0f;  // the tracer computes its own normal
+  rh->hit.u = rh->hit.v = 0.0f;
+  rh->hit.primID = args->primID;
+  rh->hit.geomID = args->geomID;
+  rh->hit.instID[0] = args->context->instID[0];
+}
+
+void sphere_occluded(const RTCOccludedFunctionNArguments* args) {
+  if (args->N != 1 || !args->valid[0]) return;
+  const EmbreeQuery& q = query_of(args->context);
+  RTCRay* ray = reinterpret_cast<RTCRay*>(args->ray);
+  float t;
+  if (sphere_hit(q, args->primID, ray->tfar, &t))
+    ray->tfar = -std::numeric_limits<float>::infinity();
+}
+
+// The triangle a ray leaves is not hit again (a plane is not hit twice): reject it, whatever t
+// Embree found for it (about 0, on either side of it).
+void triangle_filter(const RTCFilterFunctionNArguments* args) {
+  const EmbreeQuery& q = query_of(args->context);
+  for (unsigned i = 0; i < args->N; ++i) {
+    if (args->valid[i] != -1) continue;
+    const uint32_t prim = q.scene->sphere_count + RTCHitN_primID(args->hit, args->N, i);
+    if (prim == q.ray->origin_prim) args->valid[i] = 0;
+  }
+}
+
+}  // namespace
+
+const char* embree_error_name(RTCError code) {
+  switch (code) {
+    case RTC_ERROR_NONE:
+      return "RTC_ERROR_NONE";
+    case RTC_ERROR_UNKNOWN:
+      return "RTC_ERROR_UNKNOWN";
+    case RTC_ERROR_INVALID_ARGUMENT:
+      return "RTC_ERROR_INVALID_ARGUMENT";
+    case RTC_ERROR_INVALID_OPERATION:
+      return "RTC_ERROR_INVALID_OPERATION";
+    case RTC_ERROR_OUT_OF_MEMORY:
+      return "RTC_ERROR_OUT_OF_MEMORY";
+    case RTC_ERROR_UNSUPPORTED_CPU:
+      return "RTC_ERROR_UNSUPPORTED_CPU";
+    case RTC_ERROR_CANCELLED:
+      return "RTC_ERROR_CANCELLED";
+  }
+  return "unknown RTCError";
+}
+
+EmbreeScene::EmbreeScene(EmbreeScene&& other) noexcept {
+  *this = std::move(other);
+}
+
+EmbreeScene& EmbreeScene::operator=(EmbreeScene&& other) noexcept {
+  if (this != &other) {
+    release();
+    device_ = std::exchange(other.device_, nullptr);
+    scene_ = std::exchange(other.scene_, nullptr);
+    build_ms = other.build_ms;
+    // The error callback's user pointer is the object: point it at this one.
+    if (device_) rtcSetDeviceErrorFunction(device_, &EmbreeScene::on_error, this);
+  }
+  return *this;
+}
+
+EmbreeScene::~EmbreeScene() {
+  release();
+}
+
+void EmbreeScene::release() {
+  if (scene_) rtcReleaseScene(scene_);
+  if (device_) rtcReleaseDevice(device_);
+  scene_ = nullptr;
+  device_ = nullptr;
+}
+
+void EmbreeScene::on_error(void* self, RTCError code, const char* message) {
+  auto* s = static_cast<EmbreeScene*>(self);
+  std::lock_guard<std::mutex> lock(s->error_mutex_);
+  s->last_error_ =
+      std::string(embree_error_name(code)) + (message ? std::string(": ") + message : "");
+}
+
+void EmbreeScene::check(const char* step) {
+  const RTCError code = rtcGetDeviceError(device_);
+  if (code == RTC_ERROR_NONE) return;
+  std::string detail;
+  {
+    std::lock_guard<std::mutex> lock(error_mutex_);
+    detail = std::exchange(last_error_, std::string());
+  }
+  throw std::runtime_error(std::string("embree: ") + step +
+                           " failed: " + (detail.empty() ? embree_error_name(code) : detail));
+}
+
+void EmbreeScene::build(const Scene& scene) {
+  release();
+  device_ = rtcNewDevice(nullptr);
+  if (!device_)
+    throw std::runtime_error(std::string("embree: rtcNewDevice failed: ") +
+                             embree_error_name(rtcGetDeviceError(nullptr)));
+  rtcSetDeviceErrorFunction(device_, &EmbreeScene::on_error, this);
+
+  const auto start = std::chrono::steady_clock::now();
+  scene_ = rtcNewScene(device_);
+  check("rtcNewScene");
+  rtcSetSceneFlags(scene_, RTC_SCENE_FLAG_ROBUST);
+  rtcSetSceneBuildQuality(scene_, RTC_BUILD_QUALITY_HIGH);
+  check("scene flags and build quality");
+
+  if (!scene.spheres.empty()) {
+    RTCGeometry g = rtcNewGeometry(device_, RTC_GEOMETRY_TYPE_USER);
+    check("rtcNewGeometry(RTC_GEOMETRY_TYPE_USER)");
+    void* user = const_cast<Scene*>(&scene);
+    rtcSetGeometryUserPrimitiveCount(g, unsigned(scene.spheres.size()));
+    rtcSetGeometryUserData(g, user);
+    rtcSetGeometryBoundsFunction(g, sphere_bounds, user);
+    rtcSetGeometryIntersectFunction(g, sphere_intersect);
+    rtcSetGeometryOccludedFunction(g, sphere_occluded);
+    rtcSetGeometryBuildQuality(g, RTC_BUILD_QUALITY_HIGH);
+    rtcCommitGeometry(g);
+    rtcAttachGeometryByID(scene_, g, kSphereGeometry);
+    rtcReleaseGeometry(g);
+    check("sphere geometry");
+  }
+
+  if (!scene.triangles.empty()) {
+    RTCGeometry g = rtcNewGeometry(device_, RTC_GEOMETRY_TYPE_TRIANGLE);
+    check("rtcNewGeometry(RTC_GEOMETRY_TYPE_TRIANGLE)");
+    // Embree's own buffers: it pads them for its 16-byte loads past the last vertex.
+    void* vertices = rtcSetNewGeometryBuffer(g, RTC_BUFFER_TYPE_VERTEX, 0, RTC_FORMAT_FLOAT3,
+                                             sizeof(Vec3f), scene.vertices.size());
+    void* indices = rtcSetNewGeometryBuffer(g, RTC_BUFFER_TYPE_INDEX, 0, RTC_FORMAT_UINT3,
+                                            sizeof(Vec3u), scene.triangles.size());
+    check("triangle buffers");
+    std::memcpy(vertices, scene.vertices.data(), scene.vertices.size() * sizeof(Vec3f));
+    std::memcpy(indices, scene.triangles.data(), scene.triangles.size() * sizeof(Vec3u));
+    rtcSetGeometryIntersectFilterFunction(g, triangle_filter);
+    rtcSetGeometryOccludedFilterFunction(g, triangle_filter);
+    rtcSetGeometryBuildQuality(g, RTC_BUILD_QUALITY_HIGH);
+    rtcCommitGeometry(g);
+    rtcAttachGeometryByID(scene_, g, kTriangleGeometry);
+    rtcReleaseGeometry(g);
+    check("triangle geometry");
+  }
+
+  rtcCommitScene(scene_);
+  check("rtcCommitScene");
+  build_ms =
+      std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count();
+}
+
+}  // namespace raylab
