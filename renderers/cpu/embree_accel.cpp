@@ -70,13 +70,16 @@ void sphere_occluded(const RTCOccludedFunctionNArguments* args) {
 }
 
 // The triangle a ray leaves is not hit again (a plane is not hit twice): reject it, whatever t
-// Embree found for it (about 0, on either side of it).
+// Embree found for it (about 0, on either side of it). And t must be > 0, as in intersect.h:
+// Embree accepts t == tnear (0, even -0), which a ray leaving a mesh through a vertex or an edge
+// would take on the neighbouring triangle. During the filter the ray's tfar is the hit's t.
 void triangle_filter(const RTCFilterFunctionNArguments* args) {
   const EmbreeQuery& q = query_of(args->context);
   for (unsigned i = 0; i < args->N; ++i) {
     if (args->valid[i] != -1) continue;
     const uint32_t prim = q.scene->sphere_count + RTCHitN_primID(args->hit, args->N, i);
-    if (prim == q.ray->origin_prim) args->valid[i] = 0;
+    if (prim == q.ray->origin_prim || !(RTCRayN_tfar(args->ray, args->N, i) > 0.0f))
+      args->valid[i] = 0;
   }
 }
 

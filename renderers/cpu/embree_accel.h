@@ -21,9 +21,10 @@
 // Triangles are Embree's own (RTC_GEOMETRY_TYPE_TRIANGLE), with RTC_SCENE_FLAG_ROBUST: robust
 // traversal and no accuracy-reducing shortcuts, Embree's mode "for avoiding artifacts caused by
 // rays shooting through edges of neighboring primitives". It is not proven watertight as
-// intersect.h's Woop test is (Embree issue #387 reports rare edge misses), so the hard-case
-// tests check scenes/hard/shared-edges.json for leaks on cpu-embree too. Their t differs from
-// intersect_triangle's by rounding.
+// intersect.h's Woop test is (Embree issue #387); on scenes/hard/shared-edges.json every ray
+// through an edge hits, and a few of those through a vertex shared by six triangles slip
+// (tests/cpu/embree_variants_test.cpp; without the flag, 7% of the edge rays slip). Their t
+// differs from intersect_triangle's by rounding (up to ~2e-5 relative on grazing rays).
 //
 // Self-intersection without an epsilon (ray.h): the query carries the ray's origin_prim and
 // origin_inside in an extended RTCIntersectContext. The triangle geometry's intersection and
