@@ -1,6 +1,12 @@
 // The numerically hard cases of docs/model.md, each a scene in scenes/hard/: they must render
-// without NaN, acne or leaks, and match the fp64 reference.
+// without NaN, acne or leaks, and match the fp64 reference. Each test runs on cpu-baseline (the
+// shared tracer over brute force) and on cpu-embree where it is built (the same tracer over
+// Embree's own triangle test and traversal, which must keep the same guarantees).
 #include <gtest/gtest.h>
+
+#include <string>
+#include <tuple>
+#include <vector>
 
 #include "tests/support/render_helpers.h"
 
@@ -27,56 +33,77 @@ float luminance(const Vec3f& c) {
   return 0.2126f * c.x + 0.7152f * c.y + 0.0722f * c.z;
 }
 
-class HardCase : public ::testing::TestWithParam<const char*> {};
+// The float variants the hard cases hold for.
+std::vector<std::string> variants_under_test() {
+  std::vector<std::string> variants{"cpu-baseline"};
+#ifdef RAYLAB_HAVE_EMBREE
+  variants.push_back("cpu-embree");
+#endif
+  return variants;
+}
+
+std::string test_name(std::string name) {
+  for (char& c : name)
+    if (c == '-') c = '_';
+  return name;
+}
+
+class HardCase : public ::testing::TestWithParam<std::tuple<std::string, const char*>> {};
 
 TEST_P(HardCase, NoNanAndMatchesReference) {
-  const Scene scene = hard_scene(GetParam());
+  const auto& [variant, name] = GetParam();
+  const Scene scene = hard_scene(name);
   const RenderSettings s = small_settings(160, 90, 1, 8);
   const Image reference = render_with("reference", scene, s);
-  const Image image = render_with("cpu-baseline", scene, s);
+  const Image image = render_with(variant, scene, s);
   EXPECT_EQ(count_non_finite(reference), 0u);
   EXPECT_EQ(count_non_finite(image), 0u);
   // Far from the origin the float inputs are coarse (a step of 1/128 at 65536) and the float
   // arithmetic on them is too; the reference computes on the same inputs in double.
-  const bool far = std::string(GetParam()) == "far-from-origin";
+  const bool far = std::string(name) == "far-from-origin";
   EXPECT_TRUE(far ? images_agree(image, reference, {.mean_abs = 5e-4, .differing_fraction = 0.01})
                   : images_agree(image, reference));
 }
 
-INSTANTIATE_TEST_SUITE_P(Scenes, HardCase,
-                         ::testing::Values("glass-sphere", "total-internal-reflection",
-                                           "occluder-behind-light", "camera-inside-sphere",
-                                           "grazing-ground", "far-from-origin", "near-origin",
-                                           "tiny-spheres", "shared-edges"),
-                         [](const auto& info) {
-                           std::string name = info.param;
-                           for (char& c : name)
-                             if (c == '-') c = '_';
-                           return name;
-                         });
+INSTANTIATE_TEST_SUITE_P(
+    Scenes, HardCase,
+    ::testing::Combine(::testing::ValuesIn(variants_under_test()),
+                       ::testing::Values("glass-sphere", "total-internal-reflection",
+                                         "occluder-behind-light", "camera-inside-sphere",
+                                         "grazing-ground", "far-from-origin", "near-origin",
+                                         "tiny-spheres", "shared-edges")),
+    [](const auto& info) {
+      return test_name(std::get<0>(info.param)) + "_" + test_name(std::get<1>(info.param));
+    });
 
-TEST(HardCases, OccluderBehindTheLightCastsNoShadow) {
+// The checks of one property each, per variant.
+class HardCases : public ::testing::TestWithParam<std::string> {};
+
+INSTANTIATE_TEST_SUITE_P(Variants, HardCases, ::testing::ValuesIn(variants_under_test()),
+                         [](const auto& info) { return test_name(info.param); });
+
+TEST_P(HardCases, OccluderBehindTheLightCastsNoShadow) {
   const Scene scene = hard_scene("occluder-behind-light");
   const RenderSettings s = small_settings(160, 90);
   // Sphere 2 is the occluder above the light, outside the view: with or without it, the image
   // must be the same to the bit.
-  const ImageError e = compare_images(render_with("cpu-baseline", scene, s),
-                                      render_with("cpu-baseline", without_sphere(scene, 2), s));
+  const ImageError e = compare_images(render_with(GetParam(), scene, s),
+                                      render_with(GetParam(), without_sphere(scene, 2), s));
   EXPECT_EQ(e.max_abs, 0.0);
 }
 
-TEST(HardCases, CameraInsideASphereSeesItsInside) {
+TEST_P(HardCases, CameraInsideASphereSeesItsInside) {
   const Image image =
-      render_with("cpu-baseline", hard_scene("camera-inside-sphere"), small_settings(80, 45));
+      render_with(GetParam(), hard_scene("camera-inside-sphere"), small_settings(80, 45));
   for (size_t i = 0; i < image.pixels.size(); ++i)
     ASSERT_GT(luminance(image.pixels[i]), 0.0f) << "pixel " << i << " shows the background";
 }
 
-TEST(HardCases, GrazingGroundHasNoAcne) {
+TEST_P(HardCases, GrazingGroundHasNoAcne) {
   // Without its one sphere the ground has nothing to be shadowed by: every ground pixel must
   // be lit (ambient alone is 0.02; lit is above 0.3).
   const Scene scene = without_sphere(hard_scene("grazing-ground"), 1);
-  const Image image = render_with("cpu-baseline", scene, small_settings(320, 180));
+  const Image image = render_with(GetParam(), scene, small_settings(320, 180));
   uint64_t ground = 0, dark = 0;
   for (const Vec3f& p : image.pixels) {
     if (luminance(p) == 0.0f) continue;  // sky
@@ -87,17 +114,16 @@ TEST(HardCases, GrazingGroundHasNoAcne) {
   EXPECT_EQ(dark, 0u) << dark << " of " << ground << " ground pixels are in shadow (acne)";
 }
 
-TEST(HardCases, FarFromOriginLooksLikeNearOrigin) {
+TEST_P(HardCases, FarFromOriginLooksLikeNearOrigin) {
   const RenderSettings s = small_settings(160, 90);
-  const Image far = render_with("cpu-baseline", hard_scene("far-from-origin"), s);
-  const Image near = render_with("cpu-baseline", hard_scene("near-origin"), s);
+  const Image far = render_with(GetParam(), hard_scene("far-from-origin"), s);
+  const Image near = render_with(GetParam(), hard_scene("near-origin"), s);
   // At 65536 a float steps by 1/128, so silhouettes may move by a pixel; shading may not.
   EXPECT_TRUE(images_agree(far, near, {.mean_abs = 5e-3, .differing_fraction = 0.03}));
 }
 
-TEST(HardCases, SharedTriangleEdgesDoNotLeak) {
-  const Image image =
-      render_with("cpu-baseline", hard_scene("shared-edges"), small_settings(400, 225));
+TEST_P(HardCases, SharedTriangleEdgesDoNotLeak) {
+  const Image image = render_with(GetParam(), hard_scene("shared-edges"), small_settings(400, 225));
   auto is_background = [](const Vec3f& p) { return p.x == 1.0f && p.y == 0.0f && p.z == 0.0f; };
   uint64_t leaks = 0;
   for (uint32_t y = 0; y < image.height; ++y) {
@@ -113,9 +139,9 @@ TEST(HardCases, SharedTriangleEdgesDoNotLeak) {
   EXPECT_EQ(leaks, 0u) << "camera rays slipped between triangles";
 }
 
-TEST(HardCases, TinySpheresAreLitNotSelfShadowed) {
+TEST_P(HardCases, TinySpheresAreLitNotSelfShadowed) {
   const Scene scene = hard_scene("tiny-spheres");
-  const Image image = render_with("cpu-baseline", scene, small_settings(160, 90));
+  const Image image = render_with(GetParam(), scene, small_settings(160, 90));
   // The light sits at the camera: every visible point of a tiny sphere faces it, so it must be
   // brighter than ambient alone (0.2 * 0.8 * 0.2 = 0.032 in red).
   uint64_t sphere_pixels = 0, unlit = 0;
