@@ -1,8 +1,9 @@
 // cuda-bvh: our fast GPU variant, past the paper's conclusion (a BVH, compact records, less
 // global memory traffic):
-//   - the binned-SAH BVH of cpu-bvh (renderers/scene/bvh_build.h): 32-byte nodes read as two
-//     16-byte loads through the read-only path, children adjacent so both boxes of a step are
-//     one 64-byte line, near child first, and shadow rays stop at their first occluder;
+//   - the binned-SAH BVH of cpu-bvh (renderers/scene/bvh_build.h), or for large scenes the
+//     LBVH built on the GPU (lbvh_build.h): 32-byte nodes read as two 16-byte loads through the
+//     read-only path, children adjacent so both boxes of a step are one 64-byte line, near
+//     child first, and shadow rays stop at their first occluder;
 //   - no ray tree and no recursion: each ray carries the product of the weights on its path
 //     (Tracer::trace_weighted), so a path without refraction needs no stack at all;
 //   - one warp shades an 8 x 4 tile of pixels, so its 32 camera rays are neighbours;
@@ -17,6 +18,7 @@
 
 #include "profiling/nvtx.h"
 #include "renderers/core/bvh.h"
+#include "renderers/cuda/lbvh_build.h"
 #include "renderers/cuda/paper_kernels.cuh"
 #include "renderers/registry.h"
 #include "renderers/scene/bvh_build.h"
@@ -32,6 +34,12 @@ constexpr uint32_t kSpheresMirrors =
 constexpr uint32_t kSpheresAll = kAllFeatures & ~kFeatureTriangles;
 constexpr uint32_t kOpaqueAll = kAllFeatures & ~kFeatureRefraction;
 constexpr uint32_t kFeatureSets[] = {kSpheresMirrors, kSpheresAll, kOpaqueAll, kAllFeatures};
+
+// From this many primitives the BVH is built on the GPU (RAYLAB_BVH_BUILDER=sah|lbvh|auto
+// overrides). The host's SAH build grows as n log n on the CPU's cores, the LBVH's is a few
+// passes over the primitives on the GPU; below this size the SAH tree, which renders faster,
+// costs little to build (reports/baselines/ has both builders' times).
+constexpr uint64_t kLbvhFrom = 1u << 18;
 
 // 8 x 4 pixels per warp, 4 warps per block stacked vertically: a block draws 8 x 16 pixels.
 constexpr uint32_t kTileW = 8, kTileH = 4, kWarpsPerBlock = 4;
@@ -52,8 +60,10 @@ __device__ __forceinline__ void render_tile(const SceneView& scene, const PixelJ
   const uint32_t y = tile_y * kTileH + lane / kTileW;
   uint64_t rays = 0;
   if (x < job.width && y < job.height) {
-    const Vec3f c = render_pixel<Fp32, BvhAccelT<Features>, Features, PathWalk::Weighted>(
-        scene, job.width, job.height, x, y, job.spp, job.max_depth, job.seed, &rays);
+    // The LBVH's stack depth, so one kernel traverses either builder's tree.
+    const Vec3f c =
+        render_pixel<Fp32, BvhAccelT<Features, kLbvhStackSize>, Features, PathWalk::Weighted>(
+            scene, job.width, job.height, x, y, job.spp, job.max_depth, job.seed, &rays);
     job.framebuffer[size_t(y) * job.width + x] = {c.x, c.y, c.z};
   }
   // One atomic per warp instead of per thread.
@@ -127,17 +137,26 @@ class CudaBvh final : public CudaRenderer {
 
  private:
   void prepare_variant(const Scene& scene) override {
-    {
-      NvtxRange build("bvh build");
-      bvh_ = build_bvh(scene);
-    }
-    {
+    const uint64_t prims = scene.spheres.size() + scene.triangles.size();
+    const char* builder = std::getenv("RAYLAB_BVH_BUILDER");
+    const std::string choice = builder && *builder ? builder : "auto";
+    if (choice != "auto" && choice != "sah" && choice != "lbvh")
+      throw UnsupportedScene(name_ + ": RAYLAB_BVH_BUILDER is sah, lbvh or auto, not " + choice);
+    gpu_build_ = choice == "lbvh" || (choice == "auto" && prims >= kLbvhFrom);
+    SceneView view = scene_.view();
+    if (gpu_build_) {
+      build_lbvh_on_gpu(scene_.view(), &lbvh_);
+      attach_bvh(view, lbvh_.view());
+    } else {
+      {
+        NvtxRange build("bvh build");
+        bvh_ = build_bvh(scene);
+      }
       NvtxRange upload("upload bvh");
       nodes_.upload(bvh_.nodes);
       prims_.upload(bvh_.prims);
+      attach_bvh(view, {nodes_.get(), prims_.get(), uint32_t(bvh_.nodes.size())});
     }
-    SceneView view = scene_.view();
-    attach_bvh(view, {nodes_.get(), prims_.get(), uint32_t(bvh_.nodes.size())});
     view_.upload(std::vector<SceneView>{view});
 
     kernel_set_ = kAllFeatures;
@@ -190,15 +209,24 @@ class CudaBvh final : public CudaRenderer {
 
   PrepareStats prepare_stats() const override {
     PrepareStats stats;
-    stats.accel = "sah-cpu";
-    stats.accel_build_ms = bvh_.build_ms;
-    stats.accel_nodes = bvh_.nodes.size();
-    stats.accel_bytes = nodes_.bytes() + prims_.bytes();
+    if (gpu_build_) {
+      stats.accel = "lbvh-gpu";
+      stats.accel_build_ms = lbvh_.build_ms;
+      stats.accel_nodes = lbvh_.node_count;
+      stats.accel_bytes = lbvh_.nodes.bytes() + lbvh_.prims.bytes();
+    } else {
+      stats.accel = "sah-cpu";
+      stats.accel_build_ms = bvh_.build_ms;
+      stats.accel_nodes = bvh_.nodes.size();
+      stats.accel_bytes = nodes_.bytes() + prims_.bytes();
+    }
     stats.kernel = kernel_name_;
     return stats;
   }
 
   const bool specialise_;
+  bool gpu_build_ = false;
+  DeviceBvh lbvh_;
   Bvh bvh_;
   DeviceBuffer<BvhNode> nodes_;
   DeviceBuffer<uint32_t> prims_;

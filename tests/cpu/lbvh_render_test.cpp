@@ -26,6 +26,13 @@ struct AccelStructure<LbvhAccel> {
     attach_bvh(view, bvh.view());
   }
   double build_ms() const { return bvh.build_ms; }
+  PrepareStats stats() const {
+    PrepareStats s;
+    s.accel = "lbvh-cpu";
+    s.accel_build_ms = bvh.build_ms;
+    s.accel_nodes = bvh.nodes.size();
+    return s;
+  }
 };
 
 namespace {
