@@ -12,20 +12,22 @@
 
 namespace raylab {
 
-BuildInfo build_info() {
-  BuildInfo b;
-  b.version = RAYLAB_VERSION;
-  b.git_commit = RAYLAB_GIT_COMMIT;
-  b.build_type = RAYLAB_BUILD_TYPE;
 #if defined(__clang__)
-  b.compiler = "clang " __clang_version__;
+constexpr const char* kCompiler = "clang " __clang_version__;
 #elif defined(__GNUC__)
-  b.compiler = "g++ " __VERSION__;
+constexpr const char* kCompiler = "g++ " __VERSION__;
 #else
-  b.compiler = "unknown";
+constexpr const char* kCompiler = "unknown";
 #endif
-  b.cxx_flags = RAYLAB_CXX_FLAGS;
-  b.cuda_architectures = RAYLAB_CUDA_ARCHS;
+
+BuildInfo build_info() {
+  // Constructed, not assigned: g++ 12 misreads assigning these literals (-Wrestrict).
+  BuildInfo b{.version = RAYLAB_VERSION,
+              .git_commit = RAYLAB_GIT_COMMIT,
+              .build_type = RAYLAB_BUILD_TYPE,
+              .compiler = kCompiler,
+              .cxx_flags = RAYLAB_CXX_FLAGS,
+              .cuda_architectures = RAYLAB_CUDA_ARCHS};
 #ifdef RAYLAB_HAVE_CUDA
   b.cuda = true;
 #endif
@@ -89,15 +91,16 @@ nlohmann::json gpu_info_json() {
                       {"devices", nlohmann::json::array()}};
   if (inv.devices.empty()) j["reason_none"] = inv.reason_none;
   for (const GpuDevice& d : inv.devices)
-    j["devices"].push_back({{"index", d.index},
-                            {"name", d.name},
-                            {"compute_capability", std::to_string(d.cc_major) + "." +
-                                                       std::to_string(d.cc_minor)},
-                            {"memory_bytes", d.memory_bytes},
-                            {"sm_count", d.sm_count},
-                            {"sm_clock_khz", d.sm_clock_khz},
-                            {"memory_clock_khz", d.memory_clock_khz},
-                            {"memory_bus_bits", d.memory_bus_bits}});
+    j["devices"].push_back(
+        {{"index", d.index},
+         {"name", d.name},
+         {"compute_capability", std::to_string(d.cc_major) + "." + std::to_string(d.cc_minor)},
+         {"memory_bytes", d.memory_bytes},
+         {"sm_count", d.sm_count},
+         {"sm_clock_khz", d.sm_clock_khz},
+         {"memory_clock_khz", d.memory_clock_khz},
+         {"memory_bus_bits", d.memory_bus_bits},
+         {"uuid", d.uuid}});
   return j;
 }
 

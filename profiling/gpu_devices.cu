@@ -31,6 +31,7 @@ GpuInventory query_gpus() {
     cudaDeviceGetAttribute(&d.sm_clock_khz, cudaDevAttrClockRate, i);
     cudaDeviceGetAttribute(&d.memory_clock_khz, cudaDevAttrMemoryClockRate, i);
     cudaDeviceGetAttribute(&d.memory_bus_bits, cudaDevAttrGlobalMemoryBusWidth, i);
+    d.uuid = format_gpu_uuid(reinterpret_cast<const unsigned char*>(p.uuid.bytes));
     inv.devices.push_back(d);
   }
   return inv;
