@@ -1,13 +1,47 @@
 #include "experiments/references.h"
 
+#include <fcntl.h>
+#include <sys/file.h>
+#include <unistd.h>
+
 #include <cctype>
+#include <cerrno>
 #include <chrono>
+#include <cstring>
 #include <filesystem>
+#include <stdexcept>
 
 #include "renderers/core/image_io.h"
 #include "renderers/registry.h"
 
 namespace raylab {
+
+namespace {
+
+// An exclusive flock on FOLDER/.lock for as long as it lives. The lock goes with the process,
+// so a worker killed mid-render does not leave the others waiting.
+class FolderLock {
+ public:
+  explicit FolderLock(const std::string& folder) {
+    std::string path = folder + "/.lock";
+    fd_ = ::open(path.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
+    if (fd_ < 0) throw std::runtime_error(path + ": cannot open: " + std::strerror(errno));
+    while (::flock(fd_, LOCK_EX) != 0) {
+      if (errno == EINTR) continue;
+      int err = errno;
+      ::close(fd_);
+      throw std::runtime_error(path + ": cannot lock: " + std::strerror(err));
+    }
+  }
+  ~FolderLock() { ::close(fd_); }
+  FolderLock(const FolderLock&) = delete;
+  FolderLock& operator=(const FolderLock&) = delete;
+
+ private:
+  int fd_ = -1;
+};
+
+}  // namespace
 
 std::string file_name_from_id(const std::string& id) {
   std::string name;
@@ -74,13 +108,19 @@ ReferenceImage ReferenceCache::get(const std::string& variant, const std::string
   namespace fs = std::filesystem;
   const std::string path = (fs::path(folder_) / (file_name_from_id(k) + ".pfm")).string();
   try {
-    if (fs::exists(path)) {
+    auto read_cached = [&]() -> bool {
+      if (!fs::exists(path)) return false;
       Image cached = read_pfm(path);
-      if (cached.width == settings.width && cached.height == settings.height) {
-        out.image = &(images_[k] = std::move(cached));
-        return out;
-      }
-    }
+      if (cached.width != settings.width || cached.height != settings.height) return false;
+      out.image = &(images_[k] = std::move(cached));
+      return true;
+    };
+    if (read_cached()) return out;
+    // The workers of a multi-GPU run share this folder: one renders a reference while the
+    // others wait for it, then read its file, rather than each rendering it again.
+    fs::create_directories(folder_);
+    FolderLock lock(folder_);
+    if (read_cached()) return out;
     const VariantInfo& info = Registry::instance().get(variant);
     check_supported(info, scene, settings);
     auto renderer = info.create();
@@ -91,10 +131,10 @@ ReferenceImage ReferenceCache::get(const std::string& variant, const std::string
     out.render_ms =
         std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count();
     out.rendered_now = true;
-    fs::create_directories(folder_);
     // Written under another name first, so a kill mid-write never leaves a torn cache entry.
-    write_pfm(image, path + ".tmp.pfm");
-    fs::rename(path + ".tmp.pfm", path);
+    std::string tmp = path + ".tmp" + std::to_string(::getpid()) + ".pfm";
+    write_pfm(image, tmp);
+    fs::rename(tmp, path);
     out.image = &(images_[k] = std::move(image));
   } catch (const std::exception& e) {
     out.error = "reference " + variant + ": " + e.what();

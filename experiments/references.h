@@ -1,6 +1,8 @@
 // Reference images to measure a point's error against, rendered once and cached: in memory
 // while the scene is current, and on disk (PFM, lossless) in a folder beside the results, so a
-// resumed run does not render them again.
+// resumed run does not render them again. The workers of a multi-GPU run share that folder:
+// a flock on FOLDER/.lock lets one process at a time render a missing reference, so the others
+// read its file instead of rendering it again.
 //   same seed: the reference variant at the point's own settings and seed, so the difference
 //              is arithmetic error alone (same random numbers);
 //   converged: the reference variant at a high spp and a seed of its own (total error, noise
