@@ -1,19 +1,30 @@
 // raylab run SPEC -o RESULTS.json: runs an experiment, point by point, appending each record
-// to RESULTS.json.jsonl as it finishes (docs/results-schema.md).
+// to RESULTS.json.jsonl as it finishes (docs/results-schema.md); with --devices, on one worker
+// process per GPU (experiments/coordinator.h), and with the hidden --worker, as one of them.
 #include <unistd.h>
 
+#include <cerrno>
 #include <csignal>
 #include <cstdio>
+#include <cstdlib>
+#include <cstring>
 #include <filesystem>
 #include <memory>
+#include <stdexcept>
 #include <string>
 #include <vector>
 
 #include "cli/command.h"
+#include "experiments/coordinator.h"
 #include "experiments/references.h"
 #include "experiments/results_writer.h"
 #include "experiments/runner.h"
+#include "experiments/shard.h"
 #include "experiments/spec.h"
+#include "experiments/worker.h"
+#include "experiments/worker_devices.h"
+#include "experiments/worker_process.h"
+#include "profiling/gpu_devices.h"
 
 namespace raylab::cli {
 namespace {
@@ -25,6 +36,13 @@ volatile std::sig_atomic_t g_stop_requested = 0;
 extern "C" void request_stop(int signal_number) {
   g_stop_requested = 1;
   std::signal(signal_number, SIG_DFL);
+}
+
+// A worker's SIGTERM comes from its coordinator (maybe more than once, and beside a
+// SIGTERM sent to the whole process group): each only asks it to stop after the current
+// render. The coordinator uses SIGKILL when it means now.
+extern "C" void request_worker_stop(int) {
+  g_stop_requested = 1;
 }
 
 std::string format_duration(double seconds) {
@@ -79,8 +97,9 @@ class ProgressPrinter {
 
   void finished(const Progress& p, const nlohmann::json& record) {
     std::string line = "[" + std::to_string(p.done) + "/" + std::to_string(p.total) + "] " +
-                       p.label + "  " + record_summary(record) + "  (elapsed " +
-                       format_duration(p.elapsed_s) + ", ETA " + format_duration(p.eta_s) + ")";
+                       p.label + (p.worker.empty() ? "" : " on " + p.worker) + "  " +
+                       record_summary(record) + "  (elapsed " + format_duration(p.elapsed_s) +
+                       ", ETA " + format_duration(p.eta_s) + ")";
     if (tty_)
       std::fprintf(stderr, "\r\033[K%s\n", line.c_str());
     else
@@ -105,10 +124,16 @@ struct RunArgs {
   bool retry_failed = false;
   bool dry_run = false;
   std::vector<std::string> only;
+  std::string devices;  // --devices all|0,1,...: one worker process per GPU
+  std::string shard;    // --shard K/N
+  bool worker = false;  // hidden: serve points to a coordinator (experiments/worker.h)
+  std::string worker_spec_sha256;
 };
 
 void print_dry_run(const ExperimentSpec& spec, const Plan& plan) {
   std::printf("experiment %s: %zu points", spec.name.c_str(), plan.points.size());
+  if (plan.shard)
+    std::printf(" (shard %s of %zu)", plan.shard->text().c_str(), plan.points_before_shard);
   if (plan.remaining() != plan.points.size())
     std::printf(" (%zu already recorded)", plan.points.size() - plan.remaining());
   std::printf("\n");
@@ -119,7 +144,42 @@ void print_dry_run(const ExperimentSpec& spec, const Plan& plan) {
               format_duration(plan.remaining_estimate_s()).c_str(), plan.remaining());
 }
 
+// The worker side: the protocol on the original stdout, everything else printed (by a
+// renderer, say) on stderr, so that nothing stray can corrupt the protocol.
+void run_worker(const RunArgs& args) {
+  int protocol_fd = ::dup(STDOUT_FILENO);
+  if (protocol_fd < 0 || ::dup2(STDERR_FILENO, STDOUT_FILENO) < 0)
+    throw std::runtime_error(std::string("worker: cannot set up its output: ") +
+                             std::strerror(errno));
+  g_stop_requested = 0;
+  std::signal(SIGINT, SIG_IGN);  // Ctrl-C is the coordinator's to act on
+  std::signal(SIGTERM, request_worker_stop);
+  WorkerArgs worker{args.spec_path, args.worker_spec_sha256, args.results_path, STDIN_FILENO,
+                    protocol_fd,    &g_stop_requested};
+  int code = serve_points(worker);
+  if (code != 0) throw ExitCode{code};
+}
+
+// --devices: which GPUs get a worker, and how the workers are started.
+void set_up_workers(const RunArgs& args, const ExperimentSpec& spec, RunOptions& options) {
+  const char* stand_in = std::getenv(kCpuStandInEnv);
+  options.cpu_stands_in_for_gpu = stand_in && std::string(stand_in) == "1";
+  GpuInventory gpus = query_gpus();
+  try {
+    options.devices = parse_devices(args.devices, int(gpus.devices.size()),
+                                    !options.cpu_stands_in_for_gpu, gpus.reason_none);
+  } catch (const std::invalid_argument& e) {
+    throw UsageError(std::string("run: ") + e.what());
+  }
+  options.worker_command = {current_executable(), "run",      args.spec_path,         "-o",
+                            args.results_path,    "--worker", "--worker-spec-sha256", spec.sha256};
+}
+
 void run_command(const RunArgs& args) {
+  if (args.worker) {
+    run_worker(args);
+    return;
+  }
   ExperimentSpec spec;
   try {
     spec = load_spec_file(args.spec_path);
@@ -146,16 +206,26 @@ void run_command(const RunArgs& args) {
   options.retry_failed = args.retry_failed;
   options.only_patterns = args.only;
   options.stop_requested = &g_stop_requested;
+  if (!args.shard.empty()) {
+    try {
+      options.shard = parse_shard(args.shard);
+    } catch (const std::invalid_argument& e) {
+      throw UsageError(std::string("run: ") + e.what());
+    }
+  }
+  if (!args.devices.empty()) set_up_workers(args, spec, options);
   Plan plan;
   try {
     plan = make_plan(spec, options);
   } catch (const SpecError& e) {
     throw UsageError(e.what());
+  } catch (const std::invalid_argument& e) {
+    throw UsageError(std::string("run: ") + e.what());
   }
   for (const std::string& w : plan.warnings)
     std::fprintf(stderr, "raylab: warning: %s\n", w.c_str());
   if (plan.points.empty())
-    throw UsageError(args.spec_path + ": no points (filters and --only left none)");
+    throw UsageError(args.spec_path + ": no points (filters, --only and --shard left none)");
   if (args.dry_run) {
     print_dry_run(spec, plan);
     return;
@@ -172,6 +242,17 @@ void run_command(const RunArgs& args) {
   std::fprintf(stderr, "raylab run: %s, %zu points to run (%zu recorded already), estimated %s\n",
                spec.name.c_str(), plan.remaining(), plan.points.size() - plan.remaining(),
                format_duration(plan.remaining_estimate_s()).c_str());
+  if (plan.shard)
+    std::fprintf(stderr, "  shard %s: %zu of the %zu points\n", plan.shard->text().c_str(),
+                 plan.points.size(), plan.points_before_shard);
+  if (!options.devices.empty()) {
+    std::string list;
+    for (int d : options.devices) list += (list.empty() ? "" : ", ") + std::to_string(d);
+    std::fprintf(stderr, "  workers: GPU %s%s\n", list.c_str(),
+                 options.cpu_stands_in_for_gpu
+                     ? " (CPU stand-in: they run every point, times are not comparable)"
+                     : ", and one host worker for the CPU points, one at a time");
+  }
   g_stop_requested = 0;
   std::signal(SIGINT, request_stop);
   std::signal(SIGTERM, request_stop);
@@ -183,10 +264,11 @@ void run_command(const RunArgs& args) {
               summary.interrupted ? "interrupted" : "done", summary.ran, summary.failed,
               summary.skipped, format_duration(summary.elapsed_s).c_str());
   std::printf("results: %s\n", args.results_path.c_str());
-  if (summary.interrupted) {
+  if (summary.not_run) std::printf("%s\n", summary.not_run_reason.c_str());
+  if (summary.interrupted || summary.not_run) {
     std::printf("continue with: raylab run %s -o %s --resume\n", args.spec_path.c_str(),
                 args.results_path.c_str());
-    throw ExitCode{130};
+    throw ExitCode{summary.interrupted ? 130 : 1};
   }
 }
 
@@ -212,6 +294,18 @@ const CommandRegistrar kRun{
           ->allow_extra_args(false);
       cmd->add_flag("--dry-run", args->dry_run,
                     "List the points and the estimated time; run nothing");
+      cmd->add_option("--devices", args->devices,
+                      "Spread the points over GPUs: 'all' or device indices (0,1,...), one "
+                      "worker process each; CPU points run on the host, one at a time");
+      cmd->add_option("--shard", args->shard,
+                      "Run only part K of N of the points (1-based: 1/4 .. 4/4): point i of the "
+                      "plan goes to shard (i mod N) + 1; merge the parts with raylab merge");
+      // The coordinator's side of --devices starts `raylab run SPEC -o RESULTS --worker`.
+      cmd->add_flag("--worker", args->worker, "Serve points to a coordinator on stdin/stdout")
+          ->group("");
+      cmd->add_option("--worker-spec-sha256", args->worker_spec_sha256,
+                      "The spec's hash as the coordinator read it")
+          ->group("");
       cmd->callback([args] { run_command(*args); });
     }};
 

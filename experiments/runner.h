@@ -7,10 +7,12 @@
 #include <csignal>
 #include <functional>
 #include <nlohmann/json.hpp>
+#include <optional>
 #include <string>
 #include <vector>
 
 #include "experiments/results_writer.h"
+#include "experiments/shard.h"
 #include "experiments/spec.h"
 #include "experiments/sweep.h"
 
@@ -21,9 +23,19 @@ struct RunOptions {
   bool resume = false;        // keep the records already there, run only the other points
   bool retry_failed = false;  // with resume: run failed points again
   std::vector<std::string> only_patterns;  // --only: globs over point ids (any may match)
+  std::optional<Shard> shard;              // --shard K/N, applied after --only
   // Set by a signal handler: the runner stops between repetitions, drops the unfinished
   // point and closes the document as incomplete.
   const volatile std::sig_atomic_t* stop_requested = nullptr;
+
+  // --devices: run the points in worker processes, one per CUDA device (coordinator.h). Empty:
+  // every point runs in this process, one after the other.
+  std::vector<int> devices;
+  // The CPU stand-in for tests on machines without a GPU: the device workers take every point,
+  // CPU variants included, and no device needs to exist (coordinator.h).
+  bool cpu_stands_in_for_gpu = false;
+  // How to start a worker: argv of `raylab run SPEC -o RESULTS --worker ...` (cli/run.cpp).
+  std::vector<std::string> worker_command;
 };
 
 struct Plan {
@@ -33,19 +45,23 @@ struct Plan {
   std::vector<nlohmann::json> carried;  // previous records kept (done points and others)
   nlohmann::json previous_header;       // null unless resuming
   std::vector<std::string> warnings;    // unknown variants, a changed spec, ...
+  std::optional<Shard> shard;           // the part of the sweep this plan is
+  size_t points_before_shard = 0;       // the plan's size before --shard took its part
   size_t remaining() const;
   double remaining_estimate_s() const;
 };
 
-// Expands the sweep, applies --only, and when resuming reads what is already recorded.
-// Throws SpecError / std::runtime_error naming the file.
+// Expands the sweep, applies --only and --shard, and when resuming reads what is already
+// recorded. Throws SpecError / std::runtime_error naming the file, std::invalid_argument when
+// the results being resumed were started as another shard.
 Plan make_plan(const ExperimentSpec& spec, const RunOptions& options);
 
 struct Progress {
   size_t done = 0;  // points finished in this plan (including those resumed)
   size_t total = 0;
   const Point* point = nullptr;
-  std::string label;  // the point being run
+  std::string label;   // the point being run
+  std::string worker;  // which worker runs it ("GPU 1", "host"); empty in a one-process run
   double elapsed_s = 0;
   double eta_s = 0;  // the remaining points, from the cost model scaled by measurements
 };
@@ -59,6 +75,10 @@ struct ProgressEvents {
 struct RunSummary {
   size_t ran = 0, failed = 0, skipped = 0;
   bool interrupted = false;
+  // Points left unrun because no worker could run them (every worker for their kind failed to
+  // start or kept dying), and why; the document is closed as incomplete.
+  size_t not_run = 0;
+  std::string not_run_reason;
   double elapsed_s = 0;
 };
 
