@@ -132,6 +132,8 @@ bool results_exist(const std::string& results_path) {
 }
 
 ResultsFile read_results(const std::string& results_path) {
+  if (results_path.ends_with(".jsonl") && std::filesystem::exists(results_path))
+    return read_jsonl(results_path);
   std::string jsonl = jsonl_path_for(results_path);
   if (std::filesystem::exists(jsonl)) return read_jsonl(jsonl);
   return read_document(results_path);

@@ -23,8 +23,9 @@ struct ResultsFile {
   size_t skipped_lines = 0;  // unreadable lines (the last one, cut short by a kill)
 };
 
-// Reads RESULTS.json.jsonl when it exists (a run in progress or killed), else RESULTS.json.
-// Throws std::runtime_error naming the file when neither can be read.
+// Reads RESULTS.json.jsonl when it exists (a run in progress or killed), else RESULTS.json;
+// a path that itself ends in .jsonl is read as JSON lines. Throws std::runtime_error naming
+// the file when neither can be read.
 ResultsFile read_results(const std::string& results_path);
 bool results_exist(const std::string& results_path);
 
