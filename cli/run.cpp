@@ -224,8 +224,13 @@ void run_command(const RunArgs& args) {
   }
   for (const std::string& w : plan.warnings)
     std::fprintf(stderr, "raylab: warning: %s\n", w.c_str());
+  if (plan.points_before_shard == 0)
+    throw UsageError(args.spec_path + ": no points (filters and --only left none)");
+  // An empty shard (more shards than points) is not an error: an array job of N shards runs
+  // the same command N times, and its empty results still tell merge that the shard ran.
   if (plan.points.empty())
-    throw UsageError(args.spec_path + ": no points (filters, --only and --shard left none)");
+    std::fprintf(stderr, "raylab: warning: shard %s has no points (the plan has %zu)\n",
+                 plan.shard->text().c_str(), plan.points_before_shard);
   if (args.dry_run) {
     print_dry_run(spec, plan);
     return;

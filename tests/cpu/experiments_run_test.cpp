@@ -1,32 +1,20 @@
 // `raylab run` end to end on the CPU variants: a small sweep, a run killed with SIGKILL and
 // resumed, a stop by SIGINT, and failing points that are recorded while the rest still run.
 #include <gtest/gtest.h>
-#include <signal.h>
-#include <spawn.h>
-#include <sys/wait.h>
-#include <unistd.h>
 
-#include <fcntl.h>
-
-#include <chrono>
 #include <filesystem>
 #include <fstream>
 #include <map>
 #include <set>
-#include <sstream>
-#include <thread>
 
 #include "experiments/results_writer.h"
-
-extern char** environ;
+#include "tests/support/raylab_process.h"
 
 namespace raylab {
 namespace {
 
 namespace fs = std::filesystem;
 using nlohmann::json;
-
-const std::string kRaylab = RAYLAB_BINARY_DIR "/raylab";
 
 // 8 points: 2 variants x 2 sphere counts x 2 spp, tiny images.
 std::string tiny_spec(double min_time_s, const std::string& extra_variant = "",
@@ -47,88 +35,7 @@ std::string tiny_spec(double min_time_s, const std::string& extra_variant = "",
   })";
 }
 
-class RunTest : public ::testing::Test {
- protected:
-  void SetUp() override {
-    ASSERT_TRUE(fs::exists(kRaylab)) << kRaylab << " is not built";
-    dir_ = fs::temp_directory_path() /
-           ("raylab_run_" + std::to_string(::getpid()) + "_" +
-            ::testing::UnitTest::GetInstance()->current_test_info()->name());
-    fs::remove_all(dir_);
-    fs::create_directories(dir_);
-  }
-  void TearDown() override {
-    if (!HasFailure()) fs::remove_all(dir_);
-  }
-
-  std::string write_spec(const std::string& name, const std::string& text) {
-    std::string path = (dir_ / name).string();
-    std::ofstream(path) << text;
-    return path;
-  }
-
-  // Starts raylab with `args`, output to dir/log.txt.
-  pid_t start(std::vector<std::string> args) {
-    args.insert(args.begin(), kRaylab);
-    std::vector<char*> argv;
-    for (auto& a : args) argv.push_back(a.data());
-    argv.push_back(nullptr);
-    posix_spawn_file_actions_t actions;
-    posix_spawn_file_actions_init(&actions);
-    std::string log = (dir_ / "log.txt").string();
-    posix_spawn_file_actions_addopen(&actions, 1, log.c_str(), O_WRONLY | O_CREAT | O_APPEND, 0644);
-    posix_spawn_file_actions_adddup2(&actions, 1, 2);
-    pid_t pid = -1;
-    int rc = posix_spawn(&pid, kRaylab.c_str(), &actions, nullptr, argv.data(), environ);
-    posix_spawn_file_actions_destroy(&actions);
-    EXPECT_EQ(rc, 0);
-    return pid;
-  }
-
-  static int wait_exit(pid_t pid) {
-    int status = 0;
-    waitpid(pid, &status, 0);
-    if (WIFSIGNALED(status)) return 128 + WTERMSIG(status);
-    return WEXITSTATUS(status);
-  }
-
-  int run(const std::vector<std::string>& args) { return wait_exit(start(args)); }
-
-  std::string log() const {
-    std::ifstream in(dir_ / "log.txt");
-    std::stringstream s;
-    s << in.rdbuf();
-    return s.str();
-  }
-
-  static size_t count_lines(const std::string& path) {
-    std::ifstream in(path);
-    std::string line;
-    size_t n = 0;
-    while (std::getline(in, line)) n += line.empty() ? 0 : 1;
-    return n;
-  }
-
-  // Waits until the .jsonl has `lines` lines (header + records), or the process ended.
-  static bool wait_for_lines(const std::string& jsonl, size_t lines, pid_t pid) {
-    auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(120);
-    while (std::chrono::steady_clock::now() < deadline) {
-      if (count_lines(jsonl) >= lines) return true;
-      int status;
-      if (waitpid(pid, &status, WNOHANG) == pid) return false;
-      std::this_thread::sleep_for(std::chrono::milliseconds(2));
-    }
-    return false;
-  }
-
-  static std::multiset<std::string> ids(const std::vector<json>& records) {
-    std::multiset<std::string> out;
-    for (const json& r : records) out.insert(r["id"].get<std::string>());
-    return out;
-  }
-
-  fs::path dir_;
-};
+class RunTest : public testing::RaylabProcessTest {};
 
 TEST_F(RunTest, SmallSweepEndToEnd) {
   std::string spec = write_spec("tiny.json", tiny_spec(0));
