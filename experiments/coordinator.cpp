@@ -163,7 +163,7 @@ class Coordinator {
     s.ready_info = nullptr;
     s.fatal.clear();
     s.process = std::make_unique<WorkerProcess>(
-        options_.worker_command,
+        options_.worker_program, options_.worker_command,
         std::vector<std::pair<std::string, std::string>>{{"CUDA_VISIBLE_DEVICES", s.cuda_visible}});
   }
 

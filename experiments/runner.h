@@ -34,8 +34,11 @@ struct RunOptions {
   // The CPU stand-in for tests on machines without a GPU: the device workers take every point,
   // CPU variants included, and no device needs to exist (coordinator.h).
   bool cpu_stands_in_for_gpu = false;
-  // How to start a worker: argv of `raylab run SPEC -o RESULTS --worker ...` (cli/run.cpp).
+  // How to start a worker: argv of `raylab run SPEC -o RESULTS --worker ...` (cli/run.cpp),
+  // run by `worker_program`: this very executable, even if it was rebuilt since it started,
+  // so that the workers are always the coordinator's build.
   std::vector<std::string> worker_command;
+  std::string worker_program = "/proc/self/exe";
 };
 
 struct Plan {

@@ -40,7 +40,7 @@ std::string current_executable() {
   return std::filesystem::read_symlink("/proc/self/exe").string();
 }
 
-WorkerProcess::WorkerProcess(const std::vector<std::string>& argv,
+WorkerProcess::WorkerProcess(const std::string& program, const std::vector<std::string>& argv,
                              const std::vector<std::pair<std::string, std::string>>& env) {
   if (argv.empty()) throw std::runtime_error("worker: no command");
   // Everything the child needs is built before fork: between fork and exec only
@@ -57,6 +57,7 @@ WorkerProcess::WorkerProcess(const std::vector<std::string>& argv,
   std::vector<char*> envp, args;
   for (std::string& e : env_text) envp.push_back(e.data());
   envp.push_back(nullptr);
+  const std::string program_copy = program;
   std::vector<std::string> argv_copy = argv;
   for (std::string& a : argv_copy) args.push_back(a.data());
   args.push_back(nullptr);
@@ -85,7 +86,7 @@ WorkerProcess::WorkerProcess(const std::vector<std::string>& argv,
     ::signal(SIGINT, SIG_IGN);
     ::signal(SIGTERM, SIG_DFL);
     ::signal(SIGPIPE, SIG_DFL);
-    ::execve(args[0], args.data(), envp.data());
+    ::execve(program_copy.c_str(), args.data(), envp.data());
     const char* what = "raylab: cannot start a worker: exec failed\n";
     ssize_t ignored = ::write(STDERR_FILENO, what, std::strlen(what));
     (void)ignored;

@@ -17,10 +17,11 @@ namespace raylab {
 
 class WorkerProcess {
  public:
-  // Starts argv[0] (a path) with `argv` and this process's environment plus `env` (each
-  // NAME=VALUE replaces one of ours). Throws std::runtime_error when it cannot fork; a program
-  // that cannot be executed exits 127 with the reason on stderr.
-  WorkerProcess(const std::vector<std::string>& argv,
+  // Starts `program` (a path; "/proc/self/exe" is this executable) with `argv` and this
+  // process's environment plus `env` (each NAME=VALUE replaces one of ours). Throws
+  // std::runtime_error when it cannot fork; a program that cannot be executed exits 127 with
+  // the reason on stderr.
+  WorkerProcess(const std::string& program, const std::vector<std::string>& argv,
                 const std::vector<std::pair<std::string, std::string>>& env);
   ~WorkerProcess();  // a child still running is killed (SIGKILL) and reaped
   WorkerProcess(const WorkerProcess&) = delete;
@@ -52,7 +53,7 @@ class WorkerProcess {
 // "exited with code N" / "was killed by signal N (NAME)" for a waitpid() status.
 std::string describe_wait_status(int status);
 
-// This executable's path (/proc/self/exe), for starting workers of the same build.
+// This executable's path (where /proc/self/exe points), for a worker's argv[0].
 std::string current_executable();
 
 }  // namespace raylab
