@@ -55,7 +55,7 @@ class WorkersTest : public testing::RaylabProcessTest {
 };
 
 TEST_F(WorkersTest, TwoWorkersRunTheSameSweepAsOneProcess) {
-  std::string spec = write_spec("tiny.json", tiny_spec(0.05));
+  std::string spec = write_spec("tiny.json", tiny_spec(0.1));
   std::multiset<std::string> expected = single_process_ids(spec);
   ASSERT_EQ(expected.size(), 8u);
 
