@@ -18,6 +18,14 @@ namespace raylab {
 
 namespace {
 
+// sigaction, not signal(): it is safe between fork and exec.
+void set_disposition(int signal_number, void (*handler)(int)) {
+  struct sigaction action = {};
+  action.sa_handler = handler;
+  ::sigemptyset(&action.sa_mask);
+  ::sigaction(signal_number, &action, nullptr);
+}
+
 void close_fd(int& fd) {
   if (fd >= 0) ::close(fd);
   fd = -1;
@@ -81,11 +89,14 @@ WorkerProcess::WorkerProcess(const std::string& program, const std::vector<std::
     // dup2 clears O_CLOEXEC on the copies; the originals close at exec.
     ::dup2(in_pipe[0], STDIN_FILENO);
     ::dup2(out_pipe[1], STDOUT_FILENO);
+    // dup2 onto itself (a coordinator started with stdin or stdout closed) keeps O_CLOEXEC.
+    ::fcntl(STDIN_FILENO, F_SETFD, 0);
+    ::fcntl(STDOUT_FILENO, F_SETFD, 0);
     ::prctl(PR_SET_PDEATHSIG, SIGKILL);
     if (::getppid() != parent) ::_exit(1);  // the coordinator died before prctl took effect
-    ::signal(SIGINT, SIG_IGN);
-    ::signal(SIGTERM, SIG_DFL);
-    ::signal(SIGPIPE, SIG_DFL);
+    set_disposition(SIGINT, SIG_IGN);
+    set_disposition(SIGTERM, SIG_DFL);
+    set_disposition(SIGPIPE, SIG_DFL);
     ::execve(program_copy.c_str(), args.data(), envp.data());
     const char* what = "raylab: cannot start a worker: exec failed\n";
     ssize_t ignored = ::write(STDERR_FILENO, what, std::strlen(what));
