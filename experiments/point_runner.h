@@ -1,7 +1,7 @@
 // One point of a sweep, start to end: the scene (built once for a run of points that share
 // it), the renderer, warm-up and measured runs under the stopping rule, the metrics pass, the
 // error against the references and the kept image, returned as one record. The same code runs
-// a point in `raylab run` itself and in a worker process of a multi-GPU run (workers.h).
+// a point in `raylab run` itself and in a worker process of a multi-GPU run (worker.h).
 #pragma once
 
 #include <csignal>
