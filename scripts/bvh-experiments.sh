@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # What was tried for cuda-bvh's work layout and occupancy (docs/fast-variants.md), rerunnable:
-# the paper's Table 2 workload (1280x720, depth 5, 5 spp) with each experiment knob, 5 frames
-# each, kernel time by CUDA events; then one Nsight Compute profile of the chosen kernel.
+# the paper's Table 2 workload (1280x720, depth 5, 5 spp) with each experiment knob, RUNS (5)
+# frames each, kernel time by CUDA events; then one Nsight Compute profile of the chosen kernel.
 # Usage: scripts/bvh-experiments.sh [RAYLAB_BINARY]   (logs under $OUT when set)
 set -uo pipefail
 cd "$(dirname "$0")/.."
@@ -12,7 +12,7 @@ scene=${SCENE:-scenes/paper-benchmark.json}
 args=(--scene "$scene" --width 1280 --height 720 --spp 5 --depth 5)
 run() {  # label, then environment assignments
   local label=$1; shift
-  for i in 1 2 3 4 5; do
+  for i in $(seq "${RUNS:-5}"); do
     env "$@" "$bin" render "${args[@]}" --variant "${VARIANT:-cuda-bvh}" 2>&1 |
       grep -o '[0-9.]* ms in kernels' | cut -d' ' -f1
   done | sort -n | awk -v l="$label" '{a[NR]=$1} END {printf "%-34s median %8.3f ms  min %8.3f ms\n", l, a[int((NR+1)/2)], a[1]}'
@@ -23,9 +23,8 @@ run() {  # label, then environment assignments
   run "persistent warps" RAYLAB_BVH_PERSISTENT=1
   run "static, min 6 blocks/SM" RAYLAB_BVH_MIN_BLOCKS=6
   run "static, min 8 blocks/SM" RAYLAB_BVH_MIN_BLOCKS=8
-  run "persistent, min 6 blocks/SM" RAYLAB_BVH_PERSISTENT=1 RAYLAB_BVH_MIN_BLOCKS=6
   VARIANT=cuda-bvh-general run "general kernel (all features)"
-  VARIANT=cuda-iterative run "cuda-iterative (paper, same run)"
+  run "GPU LBVH instead of SAH" RAYLAB_BVH_BUILDER=lbvh
   VARIANT=cuda-fixed run "cuda-fixed (paper, same run)"
 } | tee "$out/bvh-experiments.txt"
 if command -v ncu >/dev/null; then
