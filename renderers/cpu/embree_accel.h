@@ -10,13 +10,15 @@
 // Spheres are user geometry with intersect.h's own intersect_sphere, not Embree's
 // RTC_GEOMETRY_TYPE_SPHERE_POINT. Embree's point-sphere takes the roots as tb -+ td (tb the
 // projection of the centre on the ray): another rounding than intersect_sphere's q / (c / q)
-// form, so its t would differ from every other variant's by rounding, and a ray leaving a sphere
-// inwards, whose near root is ~0 and may round to either side of 0, gets its far root only if the
-// filter's rejection of the near one makes Embree go on to the second root (the 3.x releases
-// differ in that). Our callback gives the same (t, prim) as BruteForce for every sphere, and
-// applies the self-intersection rules itself. The cost is a callback per sphere in a leaf
-// instead of Embree's SIMD test of 4 or 8: a native sphere geometry with the filter below is a
-// possible speed-up, at the price of bitwise agreement.
+// form, so its t differs from every other variant's, and the self-intersection rules would have
+// to be a filter that tells the far root by the sign of Ng . dir. Tried that way (Embree 3.13.5,
+// this 2-core machine): no faster than cpu-bvh on the paper's benchmark scene (a filter call
+// per candidate sphere hit; this user geometry is about 1.6x faster than cpu-bvh there), 90% of
+// figure 1's pixels no longer bit-identical to cpu-bvh's (still within tolerance of the reference),
+// and 2 of 28752 ground pixels of scenes/hard/grazing-ground.json dark, which the acne test rejects
+// (a grazing ray given the wrong root, most likely). Our callback gives the same (t, prim) as
+// BruteForce for every sphere and applies the rules itself; it costs a callback per sphere in a
+// leaf instead of Embree's SIMD test of 4 or 8.
 //
 // Triangles are Embree's own (RTC_GEOMETRY_TYPE_TRIANGLE), with RTC_SCENE_FLAG_ROBUST: robust
 // traversal and no accuracy-reducing shortcuts, Embree's mode "for avoiding artifacts caused by
@@ -28,8 +30,9 @@
 //
 // Self-intersection without an epsilon (ray.h): the query carries the ray's origin_prim and
 // origin_inside in an extended RTCIntersectContext. The triangle geometry's intersection and
-// occlusion filters reject the triangle the ray leaves; the sphere callback skips the sphere a
-// ray leaves outwards and takes only the far root of the sphere a ray leaves inwards.
+// occlusion filters reject the triangle the ray leaves, and any t <= 0 (Embree accepts t equal to
+// tnear = 0); the sphere callback skips the sphere a ray leaves outwards and takes only the far
+// root of the sphere a ray leaves inwards.
 //
 // One ray at a time (rtcIntersect1 per tracer ray) keeps the tracer, and so the shading, the
 // one every variant runs; Embree's packet (rtcIntersect4/8/16) or stream (rtcIntersect1M) APIs
