@@ -66,18 +66,24 @@ constexpr uint32_t kLbvhStackSize = 64;
 // relative to the primitive's size and position.
 constexpr float kBvhMargin = 1e-5f;
 
-// A node read. On the device: two 16-byte loads through the read-only path (the tree does not
-// change while a kernel runs), where a plain read may be split into 4-byte loads.
-RAYLAB_HD RAYLAB_INLINE BvhNode load_node(const BvhNode* nodes, uint32_t index) {
-#ifdef __CUDA_ARCH__
-  const float4* p = reinterpret_cast<const float4*>(nodes + index);
-  const float4 a = __ldg(p), b = __ldg(p + 1);
+#ifdef __CUDACC__
+// A node from its two 16-byte halves, as the device loads it.
+__device__ __forceinline__ BvhNode node_from_halves(const float4& a, const float4& b) {
   BvhNode n;
   n.lo = Vec3f(a.x, a.y, a.z);
   n.first = __float_as_uint(a.w);
   n.hi = Vec3f(b.x, b.y, b.z);
   n.count = __float_as_uint(b.w);
   return n;
+}
+#endif
+
+// A node read. On the device: two 16-byte loads through the read-only path (the tree does not
+// change while a kernel runs), where a plain read may be split into 4-byte loads.
+RAYLAB_HD RAYLAB_INLINE BvhNode load_node(const BvhNode* nodes, uint32_t index) {
+#ifdef __CUDA_ARCH__
+  const float4* p = reinterpret_cast<const float4*>(nodes + index);
+  return node_from_halves(__ldg(p), __ldg(p + 1));
 #else
   return nodes[index];
 #endif

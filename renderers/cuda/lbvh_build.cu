@@ -108,13 +108,7 @@ struct LbvhDeviceSync {
   __device__ BvhNode load(const BvhNode* node) const {
     // Written by another SM: through L2, never a stale L1 line.
     const float4* p = reinterpret_cast<const float4*>(node);
-    const float4 a = __ldcg(p), b = __ldcg(p + 1);
-    BvhNode out;
-    out.lo = Vec3f(a.x, a.y, a.z);
-    out.first = __float_as_uint(a.w);
-    out.hi = Vec3f(b.x, b.y, b.z);
-    out.count = __float_as_uint(b.w);
-    return out;
+    return node_from_halves(__ldcg(p), __ldcg(p + 1));
   }
 };
 
