@@ -20,9 +20,24 @@ double tests_per_second(const std::string& variant) {
   if (cuda) return 2e11;
   double single = 1e8;
   if (variant == "reference") single = 6e7;  // double precision
-  bool parallel = variant.find("omp") != std::string::npos || variant == "reference";
+  // Every CPU variant but the paper's serial baseline runs OpenMP over pixels.
+  bool parallel = variant != "cpu-baseline";
   unsigned cores = std::max(1u, std::thread::hardware_concurrency());
   return parallel ? single * cores : single;
+}
+
+// Variants over a BVH (ours, Embree, the reference) test O(log n) objects per ray, not n.
+bool has_acceleration_structure(const std::string& variant) {
+  return variant == "reference" || variant.find("bvh") != std::string::npos ||
+         variant.find("embree") != std::string::npos;
+}
+
+// Objects tested per ray. For a BVH, about 4 log2(n) + 8 box and primitive tests: on the
+// paper's 1001 spheres that is 48, and cpu-bvh measured 46 a ray on this rate model
+// (reports/baselines/cpu-table2-xeon-2core.md: 30.4 M rays in 7.0 s on 2 cores).
+double objects_per_ray(const std::string& variant, double objects) {
+  if (!has_acceleration_structure(variant)) return objects;
+  return std::min(objects, 4 * std::log2(objects + 1) + 8);
 }
 
 }  // namespace
@@ -35,7 +50,7 @@ double estimate_frame_seconds(const ExperimentSpec& spec, const Point& point,
   // of the hits reflecting further.
   double bounces = 1 + 0.25 * (std::min<double>(s.max_depth, 8) - 1);
   double rays = double(s.width) * s.height * s.spp * 9 * bounces;
-  return rays * objects / tests_per_second(variant) + 1e-4;
+  return rays * objects_per_ray(variant, objects) / tests_per_second(variant) + 1e-4;
 }
 
 std::vector<double> estimate_plan_seconds(const ExperimentSpec& spec,

@@ -1,5 +1,6 @@
 // A rough cost model for --dry-run and the ETA before any point has run: rays per frame times
-// objects tested per ray (every variant of the paper is brute force) over a per-device rate.
+// objects tested per ray (all of them for the paper's brute-force variants, about 4 log2 n for
+// those over a BVH) over a per-device rate.
 // During a run the ETA scales these estimates by how far off they were for the points done.
 #pragma once
 
