@@ -26,7 +26,6 @@ enum class CpuThreading { Single, OpenMP };
 template <typename Accel>
 struct AccelStructure {
   void build(const Scene&, SceneView&) {}
-  double build_ms() const { return 0; }
   PrepareStats stats() const { return {}; }
 };
 
@@ -40,7 +39,6 @@ struct AccelStructure<BvhAccel> {
     bvh = build_bvh(scene);
     attach_bvh(view, bvh.view());
   }
-  double build_ms() const { return bvh.build_ms; }
   PrepareStats stats() const {
     PrepareStats s;
     s.accel = "sah-cpu";
@@ -66,7 +64,10 @@ class CpuRenderer final : public Renderer {
   }
 
   // Wall time of the acceleration structure's build in the last prepare(); 0 without one.
-  double accel_build_ms() const { return accel_.build_ms(); }
+  double accel_build_ms() const {
+    const PrepareStats stats = accel_.stats();
+    return stats.accel.empty() ? 0 : stats.accel_build_ms;
+  }
   const AccelStructure<Accel>& accel() const { return accel_; }
   const Bvh& bvh() const requires std::is_same_v<Accel, BvhAccel> { return accel_.bvh; }
   PrepareStats prepare_stats() const override { return accel_.stats(); }

@@ -171,7 +171,6 @@ struct AccelStructure<EmbreeAccel> {
     embree.build(scene);
     EmbreeAccel::attach(view, embree);
   }
-  double build_ms() const { return embree.build_ms; }
   PrepareStats stats() const {
     PrepareStats s;
     s.accel = "embree";

@@ -37,8 +37,8 @@ constexpr uint32_t kFeatureSets[] = {kSpheresMirrors, kSpheresAll, kOpaqueAll, k
 
 // From this many primitives the BVH is built on the GPU (RAYLAB_BVH_BUILDER=sah|lbvh|auto
 // overrides). The host's SAH build grows as n log n on the CPU's cores, the LBVH's is a few
-// passes over the primitives on the GPU; below this size the SAH tree, which renders faster,
-// costs little to build (reports/baselines/ has both builders' times).
+// passes over the primitives on the GPU; below this size the SAH tree, which renders faster
+// (docs/fast-variants.md: about 2x on the CPU at 100k spheres), costs little to build.
 constexpr uint64_t kLbvhFrom = 1u << 18;
 
 // 8 x 4 pixels per warp, 4 warps per block stacked vertically: a block draws 8 x 16 pixels.

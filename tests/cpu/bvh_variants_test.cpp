@@ -13,20 +13,12 @@
 namespace raylab {
 namespace {
 
+using testing::bit_differences;
 using testing::count_non_finite;
 using testing::images_agree;
 using testing::render_with;
 using testing::scene_path;
 using testing::small_settings;
-
-uint64_t bit_differences(const Image& a, const Image& b) {
-  uint64_t n = 0;
-  for (size_t i = 0; i < a.pixels.size(); ++i)
-    if (a.pixels[i].x != b.pixels[i].x || a.pixels[i].y != b.pixels[i].y ||
-        a.pixels[i].z != b.pixels[i].z)
-      ++n;
-  return n;
-}
 
 // cpu-bvh's image against cpu-omp's: within images_agree, and the number of pixels that are not
 // bit-identical in the log (BvhAccel returns BruteForce's hits exactly, so expect 0).

@@ -28,20 +28,12 @@ namespace {
 
 #ifdef RAYLAB_HAVE_EMBREE
 
+using testing::bit_differences;
 using testing::count_non_finite;
 using testing::images_agree;
 using testing::render_with;
 using testing::scene_path;
 using testing::small_settings;
-
-uint64_t bit_differences(const Image& a, const Image& b) {
-  uint64_t n = 0;
-  for (size_t i = 0; i < a.pixels.size(); ++i)
-    if (a.pixels[i].x != b.pixels[i].x || a.pixels[i].y != b.pixels[i].y ||
-        a.pixels[i].z != b.pixels[i].z)
-      ++n;
-  return n;
-}
 
 // cpu-embree against the fp64 reference, within the tolerance every fp32 variant meets
 // (images_agree's default, as cpu-bvh's tests use); the error, cpu-bvh's (the same tracer over

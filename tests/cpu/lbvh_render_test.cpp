@@ -25,7 +25,6 @@ struct AccelStructure<LbvhAccel> {
     bvh = build_lbvh(scene);
     attach_bvh(view, bvh.view());
   }
-  double build_ms() const { return bvh.build_ms; }
   PrepareStats stats() const {
     PrepareStats s;
     s.accel = "lbvh-cpu";
@@ -37,20 +36,12 @@ struct AccelStructure<LbvhAccel> {
 
 namespace {
 
+using testing::bit_differences;
 using testing::count_non_finite;
 using testing::images_agree;
 using testing::render_with;
 using testing::scene_path;
 using testing::small_settings;
-
-uint64_t bit_differences(const Image& a, const Image& b) {
-  uint64_t n = 0;
-  for (size_t i = 0; i < a.pixels.size(); ++i)
-    if (a.pixels[i].x != b.pixels[i].x || a.pixels[i].y != b.pixels[i].y ||
-        a.pixels[i].z != b.pixels[i].z)
-      ++n;
-  return n;
-}
 
 Image render_lbvh(const Scene& scene, const RenderSettings& s, RenderStats* stats = nullptr,
                   double* build_ms = nullptr) {

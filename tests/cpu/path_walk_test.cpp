@@ -71,32 +71,29 @@ INSTANTIATE_TEST_SUITE_P(Scenes, PathWalk_,
                            return name;
                          });
 
-TEST(FeatureSpecialisation, SpheresAndMirrorsKernelDrawsTheGeneralImage) {
-  const Scene scene = generate_paper_scene(300, 3);
-  constexpr uint32_t kSet = kFeatureSpheres | kFeatureReflection | kFeaturePointLight |
-                            kFeatureDirectionalLight | kFeatureAreaLight;
+// The tracer compiled for kSet draws the general tracer's image of a scene kSet covers.
+template <uint32_t kSet>
+void expect_specialised_draws_general(const Scene& scene, uint32_t spp) {
   ASSERT_TRUE(covers(kSet, scene.features())) << describe_features(scene.features());
   uint64_t rays_general = 0, rays_special = 0;
   const Image general =
-      render_on_host<kAllFeatures, PathWalk::Weighted>(scene, 64, 36, 2, 5, &rays_general);
+      render_on_host<kAllFeatures, PathWalk::Weighted>(scene, 64, 36, spp, 5, &rays_general);
   const Image special =
-      render_on_host<kSet, PathWalk::Weighted>(scene, 64, 36, 2, 5, &rays_special);
+      render_on_host<kSet, PathWalk::Weighted>(scene, 64, 36, spp, 5, &rays_special);
   EXPECT_EQ(rays_special, rays_general);
   EXPECT_TRUE(images_agree(special, general, {1e-6, 0.0}));
+}
+
+TEST(FeatureSpecialisation, SpheresAndMirrorsKernelDrawsTheGeneralImage) {
+  expect_specialised_draws_general<kFeatureSpheres | kFeatureReflection | kFeaturePointLight |
+                                   kFeatureDirectionalLight | kFeatureAreaLight>(
+      generate_paper_scene(300, 3), 2);
 }
 
 TEST(FeatureSpecialisation, OpaqueKernelDrawsTheGeneralImageOfATriangleScene) {
   Scene scene = load_scene_file(scene_path("obj-tetra.json"));
   for (Material& m : scene.materials) m.transparency = 0;  // now a scene without refraction
-  constexpr uint32_t kSet = kAllFeatures & ~kFeatureRefraction;
-  ASSERT_TRUE(covers(kSet, scene.features()));
-  uint64_t rays_general = 0, rays_special = 0;
-  const Image general =
-      render_on_host<kAllFeatures, PathWalk::Weighted>(scene, 64, 36, 1, 5, &rays_general);
-  const Image special =
-      render_on_host<kSet, PathWalk::Weighted>(scene, 64, 36, 1, 5, &rays_special);
-  EXPECT_EQ(rays_special, rays_general);
-  EXPECT_TRUE(images_agree(special, general, {1e-6, 0.0}));
+  expect_specialised_draws_general<kAllFeatures & ~kFeatureRefraction>(scene, 1);
 }
 
 TEST(FeatureSpecialisation, CoversIsASubsetTest) {

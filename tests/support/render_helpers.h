@@ -37,6 +37,16 @@ inline Image render_with(const std::string& variant, const Scene& scene,
   return image;
 }
 
+// Pixels whose colour is not bit-identical between two images of the same size.
+inline uint64_t bit_differences(const Image& a, const Image& b) {
+  uint64_t n = 0;
+  for (size_t i = 0; i < a.pixels.size(); ++i)
+    if (a.pixels[i].x != b.pixels[i].x || a.pixels[i].y != b.pixels[i].y ||
+        a.pixels[i].z != b.pixels[i].z)
+      ++n;
+  return n;
+}
+
 inline uint64_t count_non_finite(const Image& image) {
   uint64_t n = 0;
   for (const Vec3f& p : image.pixels)
