@@ -5,6 +5,7 @@
 # Usage: scripts/gpu-check.sh [experiments/specs/SPEC.json ...]
 #   GPU_CHECK_ONLY='variant=cuda-*'  passes --only to every benchmark run
 #   GPU_CHECK_SKIP_TESTS=1           benchmarks only (the build is still checked)
+#   GPU_CHECK_SKIP_SANITIZER=1       GPU tests without compute-sanitizer (run it in a later call)
 set -uo pipefail
 cd "$(dirname "$0")/.."
 out=${OUT:-out/gpu-check}
@@ -46,7 +47,7 @@ step "GPU tests"
 [ "${PIPESTATUS[0]}" -eq 0 ] || status=1
 fi
 
-if [ -z "${GPU_CHECK_SKIP_TESTS:-}" ] && [ -x scripts/sanitize-gpu.sh ]; then
+if [ -z "${GPU_CHECK_SKIP_TESTS:-}${GPU_CHECK_SKIP_SANITIZER:-}" ] && [ -x scripts/sanitize-gpu.sh ]; then
   step "compute-sanitizer"
   scripts/sanitize-gpu.sh "$bin" 2>&1 | tee "$out/sanitizer.log"
   [ "${PIPESTATUS[0]}" -eq 0 ] || status=1

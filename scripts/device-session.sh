@@ -1,0 +1,73 @@
+#!/usr/bin/env bash
+# One device call's worth of checks and measurements, in the order given. Each step runs under
+# its own time limit and its logs are packed into $OUT/<step>.tgz as soon as it ends, so a call
+# cut off at its limit still brings back every step that finished (the device tool returns at
+# most 8 files). Images (PFM, PNG) stay behind; results JSON and Markdown come back.
+# Usage: scripts/device-session.sh STEP[:SECONDS] ...
+#   check            build, GPU tests, paper-table2 for the CUDA variants, compare (gpu-check.sh)
+#   sanitize         compute-sanitizer memcheck + racecheck on every CUDA variant
+#   validate         scripts/validate-metrics.sh (collector against ncu; Activity overhead)
+#   sweep-spheres    sweep-spheres.json for cuda-bvh (build time and scaling targets)
+#   profile-bvh      raylab profile --metrics all on cuda-bvh, the paper's workload
+#   bvh-experiments  scripts/bvh-experiments.sh
+set -uo pipefail
+cd "$(dirname "$0")/.."
+out=${OUT:-out/device-session}
+work=$(mktemp -d)
+bin=build/gpu/raylab
+mkdir -p "$out"
+
+if [ -d .device-debs ]; then
+  for deb in .device-debs/*.deb; do
+    pkg=$(dpkg-deb -f "$deb" Package)
+    dpkg-query -W -f='${Status}' "$pkg" 2>/dev/null | grep -q "install ok installed" && continue
+    dpkg -x "$deb" /opt/raylab-deps
+  done
+  export CMAKE_PREFIX_PATH=/opt/raylab-deps/usr${CMAKE_PREFIX_PATH:+:$CMAKE_PREFIX_PATH}
+  export PATH=/opt/raylab-deps/usr/bin:$PATH
+  export LD_LIBRARY_PATH=/opt/raylab-deps/usr/lib/x86_64-linux-gnu${LD_LIBRARY_PATH:+:$LD_LIBRARY_PATH}
+fi
+
+ensure_built() {
+  [ -x "$bin" ] && cmake --build --preset gpu -j "$(nproc)" >/dev/null 2>&1 && return 0
+  { cmake --preset gpu -DBUILD_TESTING=ON && cmake --build --preset gpu -j "$(nproc)"; } \
+    >"$1/build.log" 2>&1
+}
+
+run_step() {  # name, directory for its logs
+  local name=$1 dir=$2
+  case $name in
+    check) OUT=$dir GPU_CHECK_ONLY='variant=cuda-*' GPU_CHECK_SKIP_SANITIZER=1 \
+             scripts/gpu-check.sh experiments/specs/paper-table2.json ;;
+    sanitize) ensure_built "$dir" && scripts/sanitize-gpu.sh "$bin" ;;
+    validate) ensure_built "$dir" && OUT=$dir TIMING_RUNS=${TIMING_RUNS:-5} \
+                scripts/validate-metrics.sh "$bin" ;;
+    sweep-spheres) ensure_built "$dir" &&
+      "$bin" run experiments/specs/sweep-spheres.json --only variant=cuda-bvh \
+        -o "$dir/sweep-spheres.json" --force ;;
+    profile-bvh) ensure_built "$dir" &&
+      "$bin" profile --scene scenes/paper-benchmark.json --variant cuda-bvh --width 1280 \
+        --height 720 --spp 5 --depth 5 --metrics all --json "$dir/profile-cuda-bvh.json" ;;
+    bvh-experiments) ensure_built "$dir" && OUT=$dir RUNS=${RUNS:-3} scripts/bvh-experiments.sh "$bin" ;;
+    *) echo "device-session: unknown step '$name'"; return 2 ;;
+  esac
+}
+
+export bin
+export -f run_step ensure_built
+summary=()
+for arg in "$@"; do
+  name=${arg%%:*}
+  limit=${arg#*:}; [ "$limit" = "$arg" ] && limit=300
+  dir=$work/$name
+  mkdir -p "$dir"
+  echo "=== $name (limit ${limit} s) $(date +%T)"
+  start=$(date +%s)
+  # timeout signals its whole process group, so a step's children (ncu, raylab) stop with it.
+  timeout -k 15 "$limit" bash -c 'run_step "$0" "$1"' "$name" "$dir" 2>&1 | tee "$dir/$name.log"
+  rc=${PIPESTATUS[0]}
+  summary+=("$name: exit $rc in $(( $(date +%s) - start )) s")
+  tar czf "$out/$name.tgz" -C "$dir" --exclude='*.pfm' --exclude='*.png' --exclude='*.exr' .
+done
+echo "=== summary"
+printf '%s\n' "${summary[@]}" | tee "$out/summary.txt"
