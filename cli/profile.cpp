@@ -152,21 +152,31 @@ void run_gpu(const ProfileOptions& o, const VariantInfo& info, Renderer& rendere
     renderer.render(image);
   }
   if (o.timing_runs > 0) {
-    // Alternating runs without and with the Activity API; the trace is set up and torn down
-    // outside the timed render() call, as in an experiment.
+    // Blocks of runs without and with the Activity API, alternating so that drift in clocks or
+    // temperature falls on both. Each traced block enables the trace, renders once untimed
+    // (CUPTI's set-up at the first launch after enabling, which an experiment pays once per
+    // point, not per frame), then times its runs; records are drained after the block.
+    constexpr int kBlock = 5;
     std::vector<double> plain_ms, traced_ms, plain_kernel_ms, traced_kernel_ms;
     std::string reason;
-    for (int i = 0; i < o.timing_runs; ++i) {
-      RenderStats plain = renderer.render(image);
-      plain_ms.push_back(plain.render_ms);
-      if (plain.kernel_ms >= 0) plain_kernel_ms.push_back(plain.kernel_ms);
+    for (int done = 0; done < o.timing_runs;) {
+      const int runs = std::min(kBlock, o.timing_runs - done);
+      for (int i = 0; i < runs; ++i) {
+        RenderStats plain = renderer.render(image);
+        plain_ms.push_back(plain.render_ms);
+        if (plain.kernel_ms >= 0) plain_kernel_ms.push_back(plain.kernel_ms);
+      }
       ActivityTrace trace;
       if (!trace.available()) reason = trace.reason();
-      RenderStats traced = renderer.render(image);
-      traced_ms.push_back(traced.render_ms);
-      if (traced.kernel_ms >= 0) traced_kernel_ms.push_back(traced.kernel_ms);
+      renderer.render(image);
+      for (int i = 0; i < runs; ++i) {
+        RenderStats traced = renderer.render(image);
+        traced_ms.push_back(traced.render_ms);
+        if (traced.kernel_ms >= 0) traced_kernel_ms.push_back(traced.kernel_ms);
+      }
       trace.kernels();
       trace.memcpys();
+      done += runs;
     }
     const double p = median(plain_ms), t = median(traced_ms);
     doc["timing"] = {{"runs", o.timing_runs},

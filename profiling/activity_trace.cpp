@@ -9,6 +9,7 @@
 #include <cstdlib>
 #include <map>
 #include <mutex>
+#include <string_view>
 #include <unordered_map>
 
 #include "profiling/cupti_api.h"
@@ -32,6 +33,13 @@ std::string short_kernel_name(const std::string& symbol) {
     if (c == '<') ++depth;
     if (c == '>' && depth > 0) --depth;
     if (depth != 0) continue;
+    // nvcc puts a .cu file's internal kernels in an anonymous namespace: a name segment, not
+    // the parameter list.
+    static constexpr std::string_view kAnonymous = "(anonymous namespace)";
+    if (name.compare(i, kAnonymous.size(), kAnonymous) == 0) {
+      i += kAnonymous.size() - 1;
+      continue;
+    }
     if (c == '(' && i > 0) {
       args = i;
       break;

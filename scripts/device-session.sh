@@ -10,6 +10,7 @@
 #   sweep-spheres    sweep-spheres.json for cuda-bvh (build time and scaling targets)
 #   profile-bvh      raylab profile --metrics all on cuda-bvh, the paper's workload
 #   bvh-experiments  scripts/bvh-experiments.sh
+#   probe-shared     scripts/probe-shared-metric.sh (what the shared-load counter counts)
 set -uo pipefail
 cd "$(dirname "$0")/.."
 out=${OUT:-out/device-session}
@@ -49,6 +50,7 @@ run_step() {  # name, directory for its logs
       "$bin" profile --scene scenes/paper-benchmark.json --variant cuda-bvh --width 1280 \
         --height 720 --spp 5 --depth 5 --metrics all --json "$dir/profile-cuda-bvh.json" ;;
     bvh-experiments) ensure_built "$dir" && OUT=$dir RUNS=${RUNS:-3} scripts/bvh-experiments.sh "$bin" ;;
+    probe-shared) ensure_built "$dir" && OUT=$dir scripts/probe-shared-metric.sh "$bin" ;;
     *) echo "device-session: unknown step '$name'"; return 2 ;;
   esac
 }

@@ -66,6 +66,13 @@ for v in $VARIANTS; do
     "$RAYLAB" profile "${settings[@]}" --variant "$v" --metrics none >"$work/$v.ncu.txt" 2>&1 ||
     die "ncu failed for $v: $(grep -m1 -i 'error' "$work/$v.ncu.txt" || tail -n 1 "$work/$v.ncu.txt")"
   t2=$(now)
+  # ncu once more: its own run-to-run spread, the floor for metrics that depend on what the
+  # caches hold when the kernel starts (DRAM reads, L2 hit rates).
+  "$NCU" --metrics "$HW" --clock-control none --cache-control none --replay-mode kernel \
+    --csv --print-units base \
+    "$RAYLAB" profile "${settings[@]}" --variant "$v" --metrics none >"$work/$v.ncu2.txt" 2>&1 ||
+    die "ncu (second run) failed for $v"
+  if [[ -n "${OUT:-}" ]]; then mkdir -p "$OUT/raw"; cp "$work/$v".* "$OUT/raw/"; fi
   python3 -c "import sys; print(float(sys.argv[2]) - float(sys.argv[1]), float(sys.argv[3]) - float(sys.argv[2]))" \
     "$t0" "$t1" "$t2" >"$work/$v.walls"
 done
@@ -94,7 +101,7 @@ def number(text):
 
 def ncu_launches(path):
     text = open(path, errors="replace").read()
-    passes = [int(p) for p in re.findall(r"(\d+) pass", text)]
+    passes = [int(p) for p in re.findall(r"(\d+)\s+pass(?:es)?\b", text)]
     lines = [l for l in text.splitlines() if l.startswith('"')]
     launches = {}
     order = []
@@ -105,6 +112,15 @@ def ncu_launches(path):
             order.append(launch)
         launches[launch]["hw"][row["Metric Name"]] = number(row["Metric Value"])
     return [launches[i] for i in order], passes
+
+def deviation(a, b, pct):
+    """Points for percentages, relative otherwise; NaN when either is missing."""
+    if any(math.isnan(x) for x in (a, b)):
+        return math.nan
+    if pct:
+        return abs(a - b)
+    scale = max(abs(a), abs(b))
+    return 0.0 if scale < 1e-12 else abs(a - b) / scale
 
 def within(a, b, pct):
     if any(math.isnan(x) for x in (a, b)):
@@ -126,7 +142,10 @@ except OSError:
 out = [f"# Metric validation: raylab's CUPTI collector against Nsight Compute", "",
        f"GPU: {gpu}. Scene {scene}, {width}x{height}, {spp} spp, depth {depth}. "
        f"ncu with --clock-control none --cache-control none --replay-mode kernel. "
-       f"Tolerance: 1% relative, 0.5 points for percentages; Activity API overhead <= 2%.", ""]
+       f"Tolerance: 1% relative, 0.5 points for percentages; Activity API overhead <= 2%. "
+       f"ncu ran twice: where its two runs differ by more than the tolerance (metrics that depend "
+       f"on what the caches hold at the kernel's start), raylab passes when it is no further from "
+       f"ncu's first run than ncu's second run is (marked 'spread').", ""]
 failures = []
 summary = ["| variant | launches | raylab passes | ncu passes | raylab metrics pass (ms) | "
            "ncu run minus plain run (ms) | median ms without trace | with trace | overhead | ok |",
@@ -137,36 +156,46 @@ for v in variants:
     m = r["metrics"]
     kernels = m.get("kernels", [])
     launches, ncu_passes = ncu_launches(f"{work}/{v}.ncu.txt")
+    launches2, _ = ncu_launches(f"{work}/{v}.ncu2.txt")
     plain_s, ncu_s = (float(x) for x in open(f"{work}/{v}.walls").read().split())
     ok = True
     if len(launches) < len(kernels) or not kernels:
         failures.append(f"{v}: raylab saw {len(kernels)} launches, ncu {len(launches)}")
         ok = False
     compared = launches[len(launches) - len(kernels):] if kernels else []
+    compared2 = launches2[len(launches2) - len(kernels):] if kernels else []
+    if len(compared2) != len(compared):
+        compared2 = compared
     rows = []
     for c in catalog:
         results = []
-        for k, n in zip(kernels, compared):
+        for k, n, n2 in zip(kernels, compared, compared2):
             ours = k["values"][c["name"]]["value"]
             ours = math.nan if ours is None else ours
             try:
                 theirs = evaluate(c["formula"], n["hw"])
+                theirs2 = evaluate(c["formula"], n2["hw"])
             except KeyError:
-                theirs = math.nan
+                theirs = theirs2 = math.nan
             good, dev = within(ours, theirs, c["is_percentage"])
+            spread = deviation(theirs2, theirs, c["is_percentage"])
+            by_spread = False
+            if not good and not math.isnan(dev) and not math.isnan(spread) and dev <= spread:
+                good = by_spread = True
             # Failing launches first, then the largest deviation.
             results.append((not good, math.inf if math.isnan(dev) else dev, k["name"], ours,
-                            theirs, dev, good))
+                            theirs, dev, good, spread, by_spread))
         if not results:
             continue
-        _, _, name, ours, theirs, dev, good = max(results)
+        _, _, name, ours, theirs, dev, good, spread, by_spread = max(results)
         if not good:
             ok = False
             failures.append(f"{v}: {c['name']} raylab {ours} vs ncu {theirs}")
         tol = "0.5 pt" if c["is_percentage"] else "1%"
-        shown = f"{dev:.3f} pt" if c["is_percentage"] else f"{dev * 100:.3f}%"
+        fmt = (lambda d: f"{d:.3f} pt") if c["is_percentage"] else (lambda d: f"{d * 100:.3f}%")
+        verdict = "spread" if by_spread else "yes" if good else "NO"
         rows.append(f"| {c['name']} | {c['unit']} | {name} | {ours:.6g} | {theirs:.6g} | "
-                    f"{shown} | {tol} | {'yes' if good else 'NO'} |")
+                    f"{fmt(dev)} | {fmt(spread)} | {tol} | {verdict} |")
     t = r.get("timing", {})
     overhead = t.get("trace_overhead_pct", math.nan)
     if not (overhead <= 2.0):
@@ -179,8 +208,8 @@ for v in variants:
                    f"{t.get('median_ms_with_trace', math.nan):.3f} | {overhead:+.2f}% | "
                    f"{'yes' if ok else 'NO'} |")
     details += [f"## {v}", "", "Worst launch per metric.", "",
-                "| metric | unit | kernel | raylab | ncu | deviation | tolerance | ok |",
-                "|---|---|---|---|---|---|---|---|", *rows, ""]
+                "| metric | unit | kernel | raylab | ncu | deviation | ncu run 2 vs 1 | tolerance | ok |",
+                "|---|---|---|---|---|---|---|---|---|", *rows, ""]
 out += ["## Summary", "", *summary, "", *details]
 if failures:
     out += ["## Past tolerance", "", *[f"- {f}" for f in failures], ""]

@@ -23,7 +23,15 @@ RAYLAB_HD RAYLAB_INLINE void pad_box(Vec3f* lo, Vec3f* hi) {
       fmaxf(fmaxf(fmaxf(fabsf(lo->x), fabsf(lo->y)), fmaxf(fabsf(lo->z), fabsf(hi->x))),
             fmaxf(fabsf(hi->y), fabsf(hi->z)));
   const float extent = fmaxf(fmaxf(hi->x - lo->x, hi->y - lo->y), hi->z - lo->z);
+  // A product and a sum, each rounded: nvcc would otherwise contract them into one fma, whose
+  // single rounding differs from the host's two where the product is a tie (coordinates with
+  // few significant bits, as scene files have), and the GPU LBVH would pad such a box one ulp
+  // differently from the host's build.
+#ifdef __CUDA_ARCH__
+  const float p = __fadd_rn(__fmul_rn(kBoxPadRelative, magnitude + extent), kBoxPadFloor);
+#else
   const float p = kBoxPadRelative * (magnitude + extent) + kBoxPadFloor;
+#endif
   *lo = Vec3f(lo->x - p, lo->y - p, lo->z - p);
   *hi = Vec3f(hi->x + p, hi->y + p, hi->z + p);
 }

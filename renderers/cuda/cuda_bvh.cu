@@ -53,16 +53,15 @@ struct TileQueue {
   uint32_t tiles_x = 0, tile_count = 0;
 };
 
-template <uint32_t Features>
+template <uint32_t Features, uint32_t StackSize>
 __device__ __forceinline__ void render_tile(const SceneView& scene, const PixelJob& job,
                                             uint32_t tile_x, uint32_t tile_y, uint32_t lane) {
   const uint32_t x = tile_x * kTileW + lane % kTileW;
   const uint32_t y = tile_y * kTileH + lane / kTileW;
   uint64_t rays = 0;
   if (x < job.width && y < job.height) {
-    // The LBVH's stack depth, so one kernel traverses either builder's tree.
     const Vec3f c =
-        render_pixel<Fp32, BvhAccelT<Features, kLbvhStackSize>, Features, PathWalk::Weighted>(
+        render_pixel<Fp32, BvhAccelT<Features, StackSize>, Features, PathWalk::Weighted>(
             scene, job.width, job.height, x, y, job.spp, job.max_depth, job.seed, &rays);
     job.framebuffer[size_t(y) * job.width + x] = {c.x, c.y, c.z};
   }
@@ -74,14 +73,18 @@ __device__ __forceinline__ void render_tile(const SceneView& scene, const PixelJ
 }
 
 // MinBlocks > 0 asks ptxas for that many resident blocks per SM (fewer registers, more
-// warps to hide latency): an experiment knob, RAYLAB_BVH_MIN_BLOCKS.
-template <uint32_t Features, int MinBlocks>
+// warps to hide latency): an experiment knob, RAYLAB_BVH_MIN_BLOCKS. StackSize: the traversal
+// stack, at least the tree's depth: kBvhStackSize for the SAH builder's trees, kLbvhStackSize
+// for the GPU LBVH's. Each tree gets the kernel with its own, as the per-thread stack frame
+// lives in local memory (ptxas -v, sm_90: 512 B with the LBVH's stack, 256 B with the SAH's).
+template <uint32_t Features, int MinBlocks, uint32_t StackSize = kBvhStackSize>
 __global__ void __launch_bounds__(32 * kWarpsPerBlock, MinBlocks)
     render_bvh(const SceneView* scene_ptr, PixelJob job, TileQueue queue) {
   const SceneView& scene = *scene_ptr;
   const uint32_t lane = threadIdx.x, warp = threadIdx.y;
   if (!queue.next) {
-    render_tile<Features>(scene, job, blockIdx.x, blockIdx.y * kWarpsPerBlock + warp, lane);
+    render_tile<Features, StackSize>(scene, job, blockIdx.x, blockIdx.y * kWarpsPerBlock + warp,
+                                     lane);
     return;
   }
   for (;;) {
@@ -89,23 +92,30 @@ __global__ void __launch_bounds__(32 * kWarpsPerBlock, MinBlocks)
     if (lane == 0) tile = atomicAdd(queue.next, 1u);
     tile = __shfl_sync(0xffffffffu, tile, 0);
     if (tile >= queue.tile_count) return;
-    render_tile<Features>(scene, job, tile % queue.tiles_x, tile / queue.tiles_x, lane);
+    render_tile<Features, StackSize>(scene, job, tile % queue.tiles_x, tile / queue.tiles_x, lane);
   }
 }
 
 using Kernel = void (*)(const SceneView*, PixelJob, TileQueue);
 
+// The kernel for a feature set and a tree's stack depth.
+template <uint32_t Features>
+Kernel kernel_with_stack(bool lbvh_tree) {
+  return lbvh_tree ? render_bvh<Features, 0, kLbvhStackSize> : render_bvh<Features, 0>;
+}
+
+// The smallest compiled feature set that covers `features` (into *chosen), and its kernel.
 template <size_t I = 0>
-Kernel kernel_for(uint32_t features, uint32_t* chosen) {
+Kernel kernel_for(uint32_t features, bool lbvh_tree, uint32_t* chosen) {
   if constexpr (I == std::size(kFeatureSets)) {
     *chosen = kAllFeatures;
-    return render_bvh<kAllFeatures, 0>;
+    return kernel_with_stack<kAllFeatures>(lbvh_tree);
   } else {
     if (covers(kFeatureSets[I], features)) {
       *chosen = kFeatureSets[I];
-      return render_bvh<kFeatureSets[I], 0>;
+      return kernel_with_stack<kFeatureSets[I]>(lbvh_tree);
     }
-    return kernel_for<I + 1>(features, chosen);
+    return kernel_for<I + 1>(features, lbvh_tree, chosen);
   }
 }
 
@@ -160,14 +170,16 @@ class CudaBvh final : public CudaRenderer {
     view_.upload(std::vector<SceneView>{view});
 
     kernel_set_ = kAllFeatures;
-    kernel_ =
-        specialise_ ? kernel_for(scene.features(), &kernel_set_) : render_bvh<kAllFeatures, 0>;
+    kernel_ = specialise_ ? kernel_for(scene.features(), gpu_build_, &kernel_set_)
+                          : kernel_with_stack<kAllFeatures>(gpu_build_);
     kernel_name_ = describe_kernel(kernel_set_);
+    if (gpu_build_) kernel_name_ += " lbvh stack";
     // Experiment knobs (docs/fast-variants.md records what they measured).
     if (const int min_blocks = env_int("RAYLAB_BVH_MIN_BLOCKS", 0); min_blocks > 0) {
-      if (kernel_set_ != kSpheresMirrors || !min_blocks_kernel(min_blocks))
+      if (kernel_set_ != kSpheresMirrors || gpu_build_ || !min_blocks_kernel(min_blocks))
         throw UnsupportedScene(name_ + ": RAYLAB_BVH_MIN_BLOCKS=" + std::to_string(min_blocks) +
-                               " is compiled for 6 or 8, and the spheres-and-mirrors kernel only");
+                               " is compiled for 6 or 8, and the spheres-and-mirrors kernel over"
+                               " the SAH tree only");
       kernel_ = min_blocks_kernel(min_blocks);
       kernel_name_ += " min_blocks " + std::to_string(min_blocks);
     }

@@ -1,4 +1,6 @@
 #include <chrono>
+#include <cstring>
+#include <type_traits>
 #include <vector>
 
 #include "profiling/nvtx.h"
@@ -35,6 +37,7 @@ void CudaRenderer::prepare(const Scene& scene, const RenderSettings& settings) {
   {
     NvtxRange alloc("allocate framebuffer");
     framebuffer_.allocate(size_t(width_) * height_);
+    framebuffer_host_.allocate(size_t(width_) * height_);
     ray_counter_.allocate(1);
   }
   if (!start_) RAYLAB_CUDA_CHECK(cudaEventCreate(&start_));
@@ -58,13 +61,17 @@ RenderStats CudaRenderer::render(Image& image) {
   RenderStats stats;
   {
     NvtxRange download("download");
-    std::vector<DevicePixel> pixels(framebuffer_.size());
-    framebuffer_.download(pixels.data(), pixels.size());
+    // Into page-locked memory, then one copy into the image: a pageable destination took
+    // about 6 ms for a 1280 x 720 frame on the H200 (wall minus kernel time, 2026-12-13).
+    framebuffer_.download(framebuffer_host_.get(), framebuffer_.size());
     unsigned long long rays = 0;
     ray_counter_.download(&rays, 1);
-    image.resize(width_, height_);
-    for (size_t i = 0; i < pixels.size(); ++i)
-      image.pixels[i] = {pixels[i].r, pixels[i].g, pixels[i].b};
+    static_assert(sizeof(DevicePixel) == sizeof(Vec3f) && std::is_trivially_copyable_v<Vec3f>);
+    image.width = width_;
+    image.height = height_;
+    image.pixels.resize(framebuffer_.size());  // every pixel is overwritten just below
+    std::memcpy(static_cast<void*>(image.pixels.data()), framebuffer_host_.get(),
+                framebuffer_.size() * sizeof(Vec3f));
     stats.rays = rays;
   }
   stats.kernel_ms = kernel_ms;

@@ -33,6 +33,7 @@ class CudaRenderer : public Renderer {
   RenderSettings settings_;
   uint32_t width_ = 0, height_ = 0;
   DeviceBuffer<DevicePixel> framebuffer_;
+  PinnedBuffer<DevicePixel> framebuffer_host_;  // where render() downloads the frame
   DeviceBuffer<unsigned long long> ray_counter_;
 
  private:

@@ -59,4 +59,33 @@ class DeviceBuffer {
   size_t count_ = 0;
 };
 
+// RAII page-locked host allocation: the DMA engine copies into it directly, where a copy into
+// pageable memory is staged through a driver buffer at a fraction of the link's bandwidth.
+template <typename T>
+class PinnedBuffer {
+ public:
+  PinnedBuffer() = default;
+  ~PinnedBuffer() { release(); }
+  PinnedBuffer(const PinnedBuffer&) = delete;
+  PinnedBuffer& operator=(const PinnedBuffer&) = delete;
+
+  void allocate(size_t count) {
+    release();
+    if (count == 0) return;
+    RAYLAB_CUDA_CHECK(cudaMallocHost(reinterpret_cast<void**>(&ptr_), count * sizeof(T)));
+    count_ = count;
+  }
+  void release() {
+    if (ptr_) cudaFreeHost(ptr_);
+    ptr_ = nullptr;
+    count_ = 0;
+  }
+  T* get() const { return ptr_; }
+  size_t size() const { return count_; }
+
+ private:
+  T* ptr_ = nullptr;
+  size_t count_ = 0;
+};
+
 }  // namespace raylab

@@ -132,6 +132,13 @@ TEST(KernelNames, ShortNamesReadLikeThePapersTables) {
   EXPECT_EQ(short_kernel_name("render_shared"), "render_shared");
   EXPECT_EQ(short_kernel_name("void raylab::render<5>(raylab::SceneView)"), "render<5>");
   EXPECT_EQ(short_kernel_name("_Z6kernelPf"), "kernel");
+  // nvcc's anonymous namespace of a .cu file (cuda_bvh.cu's kernel, as ptxas -v names it).
+  EXPECT_EQ(short_kernel_name("_ZN6raylab44_GLOBAL__N__fdacd468_11_cuda_bvh_cu_f77b205210render_"
+                              "bvhILj357ELi0EEEvPKNS_9SceneViewENS_8PixelJobENS0_9TileQueueE"),
+            "render_bvh<357u, 0>");
+  EXPECT_EQ(short_kernel_name("void raylab::(anonymous namespace)::render_iterative<5u>("
+                              "raylab::SceneView const*, raylab::PixelJob)"),
+            "render_iterative<5u>");
 }
 
 }  // namespace
