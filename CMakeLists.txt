@@ -72,8 +72,14 @@ if(RAYLAB_SANITIZE)
   add_link_options(-fsanitize=address,undefined)
 endif()
 
-execute_process(COMMAND git rev-parse --short=12 HEAD WORKING_DIRECTORY ${CMAKE_SOURCE_DIR}
-                OUTPUT_VARIABLE RAYLAB_GIT_COMMIT OUTPUT_STRIP_TRAILING_WHITESPACE ERROR_QUIET)
+# The commit recorded in every results file. RAYLAB_GIT_COMMIT in the environment overrides it,
+# for a copy of the tree whose .git is not the source's (the device machine's copy).
+if(DEFINED ENV{RAYLAB_GIT_COMMIT})
+  set(RAYLAB_GIT_COMMIT "$ENV{RAYLAB_GIT_COMMIT}")
+else()
+  execute_process(COMMAND git rev-parse --short=12 HEAD WORKING_DIRECTORY ${CMAKE_SOURCE_DIR}
+                  OUTPUT_VARIABLE RAYLAB_GIT_COMMIT OUTPUT_STRIP_TRAILING_WHITESPACE ERROR_QUIET)
+endif()
 if(NOT RAYLAB_GIT_COMMIT)
   set(RAYLAB_GIT_COMMIT "unknown")
 endif()

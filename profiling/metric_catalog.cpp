@@ -7,6 +7,7 @@
 #include <algorithm>
 #include <cctype>
 #include <cmath>
+#include <cstdio>
 #include <limits>
 #include <set>
 #include <sstream>
@@ -23,6 +24,15 @@ CatalogMetric direct(std::string name, std::string description, std::string unit
                      double max_value) {
   return CatalogMetric{std::move(name), std::move(description), std::move(unit), {hw_metric},
                        hw_metric,       is_percentage,          min_value,       max_value};
+}
+
+// A hardware metric times a constant (a count of wavefronts as bytes).
+CatalogMetric scaled(std::string name, std::string description, std::string unit,
+                     const std::string& hw_metric, double factor) {
+  char f[32];
+  std::snprintf(f, sizeof f, "%g", factor);
+  return CatalogMetric{std::move(name), std::move(description), std::move(unit), {hw_metric},
+                       hw_metric + " * " + f, false, 0, kInf};
 }
 
 CatalogMetric flop_count(std::string name, std::string description, const std::string& p) {
@@ -45,10 +55,15 @@ std::vector<CatalogMetric> build_catalog() {
   // The paper's Table 1, in its order.
   c.push_back(direct("shared_efficiency", "Shared memory usage efficiency", "%",
                      "smsp__sass_average_data_bytes_per_wavefront_mem_shared.pct", true, 0, 100));
-  // nvprof reported bytes/s, as the paper's table does; the transition guide's wavefront count
-  // is kept as shared_load_wavefront_throughput.
-  c.push_back(direct("shared_load_throughput", "Shared memory load throughput", "bytes/s",
-                     "smsp__sass_data_bytes_mem_shared_op_ld.sum.per_second", false, 0, kInf));
+  // nvprof reported bytes/s, as the paper's table does: here the shared-memory pipe's load
+  // wavefronts (the transition guide's mapping, kept as shared_load_wavefront_throughput) times
+  // the 128 B one wavefront moves. Not smsp__sass_data_bytes_mem_shared_op_ld: on the H200 that
+  // SASS counter gave cuda-fixed, which has no shared memory, zero shared load instructions and
+  // zero shared wavefronts, the same 367 MB as cuda-shared, the bytes of their generic (LD)
+  // loads (scripts/probe-shared-metric.sh, reports/baselines/shared-metric-probe-h200.md).
+  c.push_back(scaled("shared_load_throughput",
+                     "Shared memory load throughput (load wavefronts x 128 B)", "bytes/s",
+                     "l1tex__data_pipe_lsu_wavefronts_mem_shared_op_ld.sum.per_second", 128));
   // Requested over transferred bytes: above 100% when the threads of a warp load the same
   // address (a broadcast), as every brute-force variant does for each sphere. Measured on H100:
   // 160% for cuda-shared on the paper's scene.
@@ -70,8 +85,9 @@ std::vector<CatalogMetric> build_catalog() {
                      100));
   c.push_back(direct("gst_throughput", "Global memory store throughput", "bytes/s",
                      "l1tex__t_bytes_pipe_lsu_mem_global_op_st.sum.per_second", false, 0, kInf));
-  c.push_back(direct("shared_store_throughput", "Shared memory store throughput", "bytes/s",
-                     "smsp__sass_data_bytes_mem_shared_op_st.sum.per_second", false, 0, kInf));
+  c.push_back(scaled("shared_store_throughput",
+                     "Shared memory store throughput (store wavefronts x 128 B)", "bytes/s",
+                     "l1tex__data_pipe_lsu_wavefronts_mem_shared_op_st.sum.per_second", 128));
   c.push_back(
       direct("shared_load_wavefront_throughput",
              "Shared memory load wavefronts per second (transition-guide mapping)", "wavefronts/s",

@@ -3,7 +3,8 @@
 # its own time limit and its logs are packed into $OUT/<step>.tgz as soon as it ends, so a call
 # cut off at its limit still brings back every step that finished (the device tool returns at
 # most 8 files). Images (PFM, PNG) stay behind; results JSON and Markdown come back.
-# Usage: scripts/device-session.sh STEP[:SECONDS] ...
+# Usage: [RAYLAB_GIT_COMMIT=<commit>] scripts/device-session.sh STEP[:SECONDS] ...
+#   (the device's copy of the tree may carry an older .git: name the commit being measured)
 #   check            build, GPU tests, paper-table2 for the CUDA variants, compare (gpu-check.sh)
 #   sanitize         compute-sanitizer memcheck + racecheck on every CUDA variant
 #   validate         scripts/validate-metrics.sh (collector against ncu; Activity overhead)

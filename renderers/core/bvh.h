@@ -53,7 +53,7 @@ RAYLAB_HD RAYLAB_INLINE void attach_bvh(SceneView& scene, const BvhView& bvh) {
 
 // The SAH builder keeps every leaf at depth <= kBvhMaxDepth (root at depth 0), and a traversal
 // holds at most one deferred node per level above the current one, so this stack never
-// overflows. An LBVH (lbvh.h) is deeper: at most 62 levels (30 Morton bits, then 32 bits of
+// overflows. An LBVH (lbvh.h) is deeper: at most 63 levels (31 key bits, then 32 bits of
 // position that break ties), so its traversal takes kLbvhStackSize.
 constexpr uint32_t kBvhMaxDepth = 32;
 constexpr uint32_t kBvhStackSize = kBvhMaxDepth;

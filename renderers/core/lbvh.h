@@ -25,7 +25,7 @@
 // Duplicate codes: the key is the code with the sorted position appended (Karras section 4), so
 // identical centroids still give distinct keys and a tree of depth about log2 of their count.
 //
-// Leaves hold one primitive. A radix tree over 30 + 32 key bits can be deeper than the
+// Leaves hold one primitive. A radix tree over 31 + 32 key bits can be deeper than the
 // traversal stack (kBvhMaxDepth); the CPU driver then makes each internal node at that depth a
 // leaf over its whole range (its descendants become unreachable) and compacts the node array.
 #pragma once
@@ -56,6 +56,37 @@ RAYLAB_HD RAYLAB_INLINE uint32_t lbvh_cell(float c, float lo, float scale) {
   return uint32_t(x);
 }
 
+// Large primitives. One far larger than the spread of all centres (the paper's ground sphere:
+// 20,000 units across, its centre 10,000 below the others) would stretch the Morton grid over
+// nothing: on the paper's scene the y axis would run from -10,004 to 7, and 1,000,000 spheres
+// within 10 units of height would share one or two of its 1024 cells. And wherever its code put
+// it, every ancestor of its leaf would have its box, which every ray enters. So the grid spans
+// the centres of the other primitives, and the key has one bit above the 30 of the Morton code,
+// set for the primitives that are not large (lbvh_key): the root splits at that bit, the large
+// ones on its left, as the SAH build isolates the ground sphere at the root. Large: a box
+// extent above kLbvhLargeFraction of the all-centre bounds' extent.
+constexpr float kLbvhLargeFraction = 0.25f;
+
+RAYLAB_HD RAYLAB_INLINE float lbvh_extent(const Vec3f& lo, const Vec3f& hi) {
+  const float x = hi.x - lo.x, y = hi.y - lo.y, z = hi.z - lo.z;
+  const float xy = x > y ? x : y;
+  return xy > z ? xy : z;
+}
+
+// The largest extent a primitive's box may have and still span the grid; `lo`, `hi`: the
+// bounds of every centre. (A power-of-two factor: exact, the same on host and device.)
+RAYLAB_HD RAYLAB_INLINE float lbvh_large_threshold(const Vec3f& lo, const Vec3f& hi) {
+  return kLbvhLargeFraction * lbvh_extent(lo, hi);
+}
+
+constexpr uint32_t kLbvhSmallBit = 1u << 30;
+constexpr int kLbvhKeyBits = 31;  // what the radix sort sorts
+
+// The 31-bit key of a primitive: its Morton code, with kLbvhSmallBit for the not-large ones.
+RAYLAB_HD RAYLAB_INLINE uint32_t lbvh_key(uint32_t morton30, bool large) {
+  return large ? morton30 : morton30 | kLbvhSmallBit;
+}
+
 // The Morton code of a box centre: x in the highest of each three bits, then y, then z.
 // `lo` is the lowest corner of the centres' bounds, `scale` per axis as lbvh_cell takes it.
 RAYLAB_HD RAYLAB_INLINE uint32_t lbvh_morton30(const Vec3f& centre, const Vec3f& lo,
@@ -76,7 +107,7 @@ RAYLAB_HD RAYLAB_INLINE int lbvh_clz(uint32_t x) {
 
 // Karras's delta(i, j): the length of the common prefix of the keys at sorted positions i and j,
 // -1 when j is outside [0, n). Equal codes compare their positions instead, past all 32 code bits
-// (a 30-bit code in a 32-bit word: distinct codes give 2..31, equal codes 32..63).
+// (a 31-bit key in a 32-bit word: distinct keys give 1..31, equal keys 32..63).
 RAYLAB_HD RAYLAB_INLINE int lbvh_delta(const uint32_t* codes, uint32_t n, int64_t i, int64_t j) {
   if (j < 0 || j >= int64_t(n)) return -1;
   const uint32_t a = codes[i], b = codes[j];

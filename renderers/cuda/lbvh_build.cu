@@ -1,8 +1,9 @@
 // The GPU LBVH build (lbvh_build.h): the steps of renderers/core/lbvh.h as kernels, with the
 // same inputs as the host driver (renderers/scene/lbvh_build.cpp), so both build the same tree:
 //   1. padded primitive boxes (bvh_box.h) and the bounds of their centres, reduced per warp and
-//      then with atomics on order-preserving integers;
-//   2. 30-bit Morton codes of the centres (lbvh_morton30);
+//      then with atomics on order-preserving integers; then the bounds of the centres the
+//      Morton grid spans, those of all but the large primitives (lbvh.h);
+//   2. 31-bit keys: the Morton code of each centre (lbvh_morton30) and the large-primitive bit;
 //   3. cub's radix sort of (code, primitive) pairs: stable, so equal codes keep primitive order,
 //      as the host's sort of (code << 32 | id) keys does;
 //   4. one thread per internal node: lbvh_internal_node + lbvh_write_node;
@@ -69,6 +70,40 @@ __global__ void primitive_boxes(SceneView scene, uint32_t n, Vec3f* box_lo, Vec3
     }
 }
 
+__device__ Vec3f bounds_lo(const CentreBounds& b) {
+  return Vec3f(from_ordered_bits(b.lo[0]), from_ordered_bits(b.lo[1]), from_ordered_bits(b.lo[2]));
+}
+__device__ Vec3f bounds_hi(const CentreBounds& b) {
+  return Vec3f(from_ordered_bits(b.hi[0]), from_ordered_bits(b.hi[1]), from_ordered_bits(b.hi[2]));
+}
+
+// The bounds of the centres of the primitives that are not large (lbvh.h), into *grid: what the
+// Morton grid spans. Left empty (lo above hi) when every primitive is large.
+__global__ void grid_bounds(const Vec3f* box_lo, const Vec3f* box_hi, uint32_t n,
+                            const CentreBounds* all, CentreBounds* grid) {
+  const uint32_t i = blockIdx.x * blockDim.x + threadIdx.x;
+  uint32_t lo[3] = {0xffffffffu, 0xffffffffu, 0xffffffffu}, hi[3] = {0, 0, 0};
+  if (i < n) {
+    const float threshold = lbvh_large_threshold(bounds_lo(*all), bounds_hi(*all));
+    const Vec3f a = box_lo[i], b = box_hi[i];
+    if (!(lbvh_extent(a, b) > threshold)) {
+      const Vec3f c = centre_of(a, b);
+      lo[0] = hi[0] = ordered_bits(c.x);
+      lo[1] = hi[1] = ordered_bits(c.y);
+      lo[2] = hi[2] = ordered_bits(c.z);
+    }
+  }
+  for (int a = 0; a < 3; ++a) {
+    lo[a] = __reduce_min_sync(0xffffffffu, lo[a]);
+    hi[a] = __reduce_max_sync(0xffffffffu, hi[a]);
+  }
+  if (threadIdx.x % 32 == 0)
+    for (int a = 0; a < 3; ++a) {
+      atomicMin(&grid->lo[a], lo[a]);
+      atomicMax(&grid->hi[a], hi[a]);
+    }
+}
+
 // 1024 cells over the extent, or 0 for a flat axis: the host driver's cell_scale.
 __device__ float cell_scale(float lo, float hi) {
   const float extent = hi - lo;
@@ -77,15 +112,17 @@ __device__ float cell_scale(float lo, float hi) {
 }
 
 __global__ void morton_codes(const Vec3f* box_lo, const Vec3f* box_hi, uint32_t n,
-                             const CentreBounds* bounds, uint32_t* codes, uint32_t* ids) {
+                             const CentreBounds* all, const CentreBounds* grid, uint32_t* codes,
+                             uint32_t* ids) {
   const uint32_t i = blockIdx.x * blockDim.x + threadIdx.x;
   if (i >= n) return;
-  const Vec3f lo(from_ordered_bits(bounds->lo[0]), from_ordered_bits(bounds->lo[1]),
-                 from_ordered_bits(bounds->lo[2]));
-  const Vec3f hi(from_ordered_bits(bounds->hi[0]), from_ordered_bits(bounds->hi[1]),
-                 from_ordered_bits(bounds->hi[2]));
+  // The grid's bounds, or every centre's when every primitive is large (as the host driver).
+  const bool empty = grid->lo[0] > grid->hi[0];
+  const Vec3f lo = bounds_lo(empty ? *all : *grid), hi = bounds_hi(empty ? *all : *grid);
   const Vec3f scale(cell_scale(lo.x, hi.x), cell_scale(lo.y, hi.y), cell_scale(lo.z, hi.z));
-  codes[i] = lbvh_morton30(centre_of(box_lo[i], box_hi[i]), lo, scale);
+  const bool large =
+      lbvh_extent(box_lo[i], box_hi[i]) > lbvh_large_threshold(bounds_lo(*all), bounds_hi(*all));
+  codes[i] = lbvh_key(lbvh_morton30(centre_of(box_lo[i], box_hi[i]), lo, scale), large);
   ids[i] = i;
 }
 
@@ -139,16 +176,17 @@ void build_lbvh_on_gpu(const SceneView& scene, DeviceBvh* out) {
   if (n == 0) return;
 
   DeviceBuffer<Vec3f> box_lo(n), box_hi(n);
-  DeviceBuffer<CentreBounds> bounds(1);
+  DeviceBuffer<CentreBounds> bounds(1), grid(1);
   DeviceBuffer<uint32_t> codes(n), codes_sorted(n), ids(n), parents(out->node_count),
       counters(out->node_count);
   size_t sort_bytes = 0;
   RAYLAB_CUDA_CHECK(cub::DeviceRadixSort::SortPairs(nullptr, sort_bytes, codes.get(),
                                                     codes_sorted.get(), ids.get(), out->prims.get(),
-                                                    int(n), 0, 30));
+                                                    int(n), 0, kLbvhKeyBits));
   DeviceBuffer<unsigned char> sort_temp(sort_bytes);
   const CentreBounds empty{{0xffffffffu, 0xffffffffu, 0xffffffffu}, {0, 0, 0}};
   RAYLAB_CUDA_CHECK(cudaMemcpy(bounds.get(), &empty, sizeof(empty), cudaMemcpyHostToDevice));
+  RAYLAB_CUDA_CHECK(cudaMemcpy(grid.get(), &empty, sizeof(empty), cudaMemcpyHostToDevice));
   RAYLAB_CUDA_CHECK(cudaMemset(counters.get(), 0, counters.bytes()));
 
   cudaEvent_t start, stop;
@@ -162,12 +200,15 @@ void build_lbvh_on_gpu(const SceneView& scene, DeviceBvh* out) {
     single_leaf<<<1, 1>>>(box_lo.get(), box_hi.get(), out->nodes.get());
     RAYLAB_CUDA_CHECK_LAUNCH("lbvh single_leaf");
   } else {
+    grid_bounds<<<blocks_for(n), kThreads>>>(box_lo.get(), box_hi.get(), n, bounds.get(),
+                                             grid.get());
+    RAYLAB_CUDA_CHECK_LAUNCH("lbvh grid_bounds");
     morton_codes<<<blocks_for(n), kThreads>>>(box_lo.get(), box_hi.get(), n, bounds.get(),
-                                              codes.get(), ids.get());
+                                              grid.get(), codes.get(), ids.get());
     RAYLAB_CUDA_CHECK_LAUNCH("lbvh morton_codes");
     RAYLAB_CUDA_CHECK(cub::DeviceRadixSort::SortPairs(sort_temp.get(), sort_bytes, codes.get(),
                                                       codes_sorted.get(), ids.get(),
-                                                      out->prims.get(), int(n), 0, 30));
+                                                      out->prims.get(), int(n), 0, kLbvhKeyBits));
     internal_nodes<<<blocks_for(n - 1), kThreads>>>(codes_sorted.get(), n, out->prims.get(),
                                                     box_lo.get(), box_hi.get(), out->nodes.get(),
                                                     parents.get());

@@ -115,12 +115,31 @@ Bvh build_lbvh(const Scene& scene, LbvhBuildInfo* info) {
     lo = {std::min(lo.x, c.x), std::min(lo.y, c.y), std::min(lo.z, c.z)};
     hi = {std::max(hi.x, c.x), std::max(hi.y, c.y), std::max(hi.z, c.z)};
   }
+  // The grid over the centres of all but the large primitives (lbvh.h), if any are left.
+  const float threshold = lbvh_large_threshold(lo, hi);
+  {
+    Vec3f grid_lo(INFINITY, INFINITY, INFINITY), grid_hi(-INFINITY, -INFINITY, -INFINITY);
+    for (uint32_t k = 0; k < n; ++k) {
+      if (lbvh_extent(box_lo[k], box_hi[k]) > threshold) continue;
+      const Vec3f& c = centre[k];
+      grid_lo = {std::min(grid_lo.x, c.x), std::min(grid_lo.y, c.y), std::min(grid_lo.z, c.z)};
+      grid_hi = {std::max(grid_hi.x, c.x), std::max(grid_hi.y, c.y), std::max(grid_hi.z, c.z)};
+    }
+    if (grid_lo.x <= grid_hi.x) {
+      lo = grid_lo;
+      hi = grid_hi;
+    }
+  }
   const Vec3f scale(cell_scale(lo.x, hi.x), cell_scale(lo.y, hi.y), cell_scale(lo.z, hi.z));
   // The sort key: code above, primitive id below, so equal codes keep id order.
   std::vector<uint64_t> keys(n);
 #pragma omp parallel for schedule(static)
   for (int64_t i = 0; i < int64_t(n); ++i)
-    keys[size_t(i)] = (uint64_t(lbvh_morton30(centre[size_t(i)], lo, scale)) << 32) | uint64_t(i);
+    keys[size_t(i)] =
+        (uint64_t(lbvh_key(lbvh_morton30(centre[size_t(i)], lo, scale),
+                           lbvh_extent(box_lo[size_t(i)], box_hi[size_t(i)]) > threshold))
+         << 32) |
+        uint64_t(i);
   stats.boxes_ms = ms_since(t);
 
   // 2. Sort.

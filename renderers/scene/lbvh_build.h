@@ -22,7 +22,8 @@ struct LbvhBuildInfo {
 };
 
 // Karras's LBVH over the scene's primitives: 30-bit Morton codes of the padded boxes' centres
-// (primitive_box, as the SAH build pads them) in the bounds of all centres, leaves of one
+// (primitive_box, as the SAH build pads them) in the bounds of the centres of all but the large
+// primitives, which go below the root's left child (lbvh.h, lbvh_key); leaves of one
 // primitive, 2n - 1 nodes laid out as lbvh.h describes. Where the radix tree is deeper than
 // kBvhMaxDepth, every internal node at that depth becomes a leaf over its range and the nodes
 // are compacted (depth-first, siblings adjacent): then leaves may hold more than one primitive.

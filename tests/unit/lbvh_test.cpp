@@ -12,6 +12,7 @@
 #include <vector>
 
 #include "renderers/core/lbvh.h"
+#include "renderers/scene/bvh_build.h"
 #include "renderers/scene/generator.h"
 #include "renderers/scene/lbvh_build.h"
 #include "tests/support/bvh_checks.h"
@@ -279,6 +280,56 @@ TEST(LbvhAccel, ClosestAndOccludedEqualBruteForceOnFileScenes) {
 }
 
 // 100k spheres: valid, deterministic, exact; the build time beside the SAH build's.
+// The SAH cost of the subtree at `root` (traversal steps and primitive tests, each weighted by
+// the chance that a ray through the subtree's box meets the node's box): what a better or a
+// worse tree costs a ray.
+double sah_cost(const Bvh& bvh, uint32_t root) {
+  const auto area = [&](uint32_t i) {
+    const BvhNode& n = bvh.nodes[i];
+    const double x = double(n.hi.x) - n.lo.x, y = double(n.hi.y) - n.lo.y,
+                 z = double(n.hi.z) - n.lo.z;
+    return x * y + y * z + z * x;
+  };
+  double cost = 0;
+  std::vector<uint32_t> stack{root};
+  while (!stack.empty()) {
+    const uint32_t i = stack.back();
+    stack.pop_back();
+    const BvhNode& n = bvh.nodes[i];
+    cost += area(i) / area(root) * (n.count > 0 ? n.count : 1);
+    if (n.count == 0) stack.insert(stack.end(), {n.first, n.first + 1});
+  }
+  return cost;
+}
+
+// The child of the root whose subtree does not hold primitive `prim`.
+uint32_t child_without(const Bvh& bvh, uint32_t prim) {
+  const BvhNode& left = bvh.nodes[bvh.nodes[0].first];
+  const bool left_is_it = left.count == 1 && bvh.prims[left.first] == prim;
+  return bvh.nodes[0].first + (left_is_it ? 1 : 0);
+}
+
+// The paper's ground sphere (20,000 units across, centred 10,000 below the rest) must neither
+// stretch the Morton grid nor sit deep in the tree (lbvh.h, lbvh_key): it is the root's left
+// child, as in the SAH tree, and the tree over the other spheres costs about what the SAH
+// tree's does. With the grid stretched over the ground, their heights fell into one or two of
+// 1024 cells.
+TEST(LbvhBuild, LargePrimitivesGoToTheRootAndDoNotStretchTheMortonGrid) {
+  const Scene scene = generate_paper_scene(20000, 1);
+  ASSERT_GT(scene.spheres[0].w, 1000.0f);  // the ground sphere
+  const Bvh lbvh = build_lbvh(scene), sah = build_bvh(scene);
+  const BvhNode& left = lbvh.nodes[lbvh.nodes[0].first];
+  ASSERT_EQ(left.count, 1u);
+  EXPECT_EQ(lbvh.prims[left.first], 0u);
+  const double ours = sah_cost(lbvh, child_without(lbvh, 0));
+  const double theirs = sah_cost(sah, child_without(sah, 0));
+  std::printf(
+      "[ lbvh     ] paper scene, 20000 spheres, below the ground's sibling: SAH cost "
+      "LBVH %.1f, SAH tree %.1f (%.2fx)\n",
+      ours, theirs, ours / theirs);
+  EXPECT_LT(ours / theirs, 1.6);
+}
+
 TEST(LbvhBuild, HundredThousandSpheres) {
   Scene scene = generate_paper_scene(100000, 1);
   scene.name = "100k spheres";
