@@ -6,6 +6,8 @@
 # Usage: [RAYLAB_GIT_COMMIT=<commit>] scripts/device-session.sh STEP[:SECONDS] ...
 #   (the device's copy of the tree may carry an older .git: name the commit being measured)
 #   check            build, GPU tests, paper-table2 for the CUDA variants, compare (gpu-check.sh)
+#   quick-tests      build, then the GPU tests, four at a time but the profiler's one at a time
+#                    (CUPTI profiles one process at a time): about a third of check's time
 #   sanitize         compute-sanitizer memcheck + racecheck on every CUDA variant
 #   validate         scripts/validate-metrics.sh (collector against ncu; Activity overhead)
 #   sweep-spheres    sweep-spheres.json for cuda-bvh (build time and scaling targets)
@@ -41,6 +43,9 @@ run_step() {  # name, directory for its logs
   case $name in
     check) OUT=$dir GPU_CHECK_ONLY='variant=cuda-*' GPU_CHECK_SKIP_SANITIZER=1 \
              scripts/gpu-check.sh experiments/specs/paper-table2.json ;;
+    quick-tests) ensure_built "$dir" && "$bin" info && cd build/gpu &&
+      ctest -L gpu -E Profiling -j 4 --output-on-failure --timeout 300 &&
+      ctest -L gpu -R Profiling --output-on-failure --timeout 300 ;;
     sanitize) ensure_built "$dir" && scripts/sanitize-gpu.sh "$bin" ;;
     validate) ensure_built "$dir" && OUT=$dir TIMING_RUNS=${TIMING_RUNS:-5} \
                 scripts/validate-metrics.sh "$bin" ;;
