@@ -19,11 +19,12 @@ run() {  # label, then environment assignments
 }
 {
   echo "# cuda-bvh experiments: $(nvidia-smi --query-gpu=name,clocks.sm,clocks.mem --format=csv,noheader 2>/dev/null)"
-  run "static tiles (default)"
-  run "persistent warps" RAYLAB_BVH_PERSISTENT=1
-  run "static, min 6 blocks/SM" RAYLAB_BVH_MIN_BLOCKS=6
-  run "static, min 8 blocks/SM" RAYLAB_BVH_MIN_BLOCKS=8
+  run "persistent warps (default)"
+  run "static tiles" RAYLAB_BVH_PERSISTENT=0
+  run "persistent, min 6 blocks/SM" RAYLAB_BVH_MIN_BLOCKS=6
+  run "persistent, min 8 blocks/SM" RAYLAB_BVH_MIN_BLOCKS=8
   VARIANT=cuda-bvh-general run "general kernel (all features)"
+  VARIANT=cuda-bvh-general run "general kernel, static tiles" RAYLAB_BVH_PERSISTENT=0
   run "GPU LBVH instead of SAH" RAYLAB_BVH_BUILDER=lbvh
   VARIANT=cuda-fixed run "cuda-fixed (paper, same run)"
 } | tee "$out/bvh-experiments.txt"

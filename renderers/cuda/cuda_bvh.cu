@@ -183,7 +183,10 @@ class CudaBvh final : public CudaRenderer {
       kernel_ = min_blocks_kernel(min_blocks);
       kernel_name_ += " min_blocks " + std::to_string(min_blocks);
     }
-    persistent_ = env_int("RAYLAB_BVH_PERSISTENT", 0) != 0;
+    // Persistent warps by default: on the H200 they took 10.7 and 10.6 ms where static tiles
+    // took 11.9 and 13.2 (scripts/bvh-experiments.sh, two runs, 2026-12-13): the static grid's
+    // last wave leaves SMs idle (sm_efficiency 73%), as paths end at different depths.
+    persistent_ = env_int("RAYLAB_BVH_PERSISTENT", 1) != 0;
     queue_ = {};
     if (persistent_) {
       tile_counter_.allocate(1);

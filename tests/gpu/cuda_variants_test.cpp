@@ -2,6 +2,8 @@
 // so the images agree up to float rounding (FMA contraction and the fp64 leaks included).
 #include <gtest/gtest.h>
 
+#include <cstdlib>
+
 #include "renderers/scene/generator.h"
 #include "tests/support/gpu.h"
 #include "tests/support/render_helpers.h"
@@ -105,6 +107,28 @@ TEST(CudaBvh, PicksTheKernelOfTheScenesFeaturesAndDrawsWhatTheGeneralOneDraws) {
     renderer->render(specialised);
     EXPECT_TRUE(images_agree(specialised, render_with("cuda-bvh-general", scene, s)));
   }
+}
+
+// Persistent warps (the default) and static tiles run the same per-pixel code in another
+// order: the same image, bit for bit, and the same ray count.
+TEST(CudaBvh, PersistentAndStaticTilesDrawTheSameImage) {
+  RAYLAB_SKIP_WITHOUT_GPU();
+  const Scene scene = load("benchmark");
+  const RenderSettings s = small_settings(100, 60, 2, 5);  // partial tiles at both edges
+  auto persistent = Registry::instance().get("cuda-bvh").create();
+  persistent->prepare(scene, s);
+  EXPECT_NE(persistent->prepare_stats().kernel.find("persistent"), std::string::npos);
+  Image a;
+  const RenderStats ra = persistent->render(a);
+  setenv("RAYLAB_BVH_PERSISTENT", "0", 1);
+  auto tiles = Registry::instance().get("cuda-bvh").create();
+  tiles->prepare(scene, s);
+  unsetenv("RAYLAB_BVH_PERSISTENT");
+  EXPECT_EQ(tiles->prepare_stats().kernel.find("persistent"), std::string::npos);
+  Image b;
+  const RenderStats rb = tiles->render(b);
+  EXPECT_EQ(testing::bit_differences(a, b), 0u);
+  EXPECT_EQ(ra.rays, rb.rays);
 }
 
 TEST(CudaVariants, IterativeRefusesDepthItWasNotCompiledFor) {
