@@ -43,9 +43,11 @@ run_step() {  # name, directory for its logs
   case $name in
     check) OUT=$dir GPU_CHECK_ONLY='variant=cuda-*' GPU_CHECK_SKIP_SANITIZER=1 \
              scripts/gpu-check.sh experiments/specs/paper-table2.json ;;
-    quick-tests) ensure_built "$dir" && "$bin" info && cd build/gpu &&
-      ctest -L gpu -E "Profiling|CollectorFailures|PaperFindings" -j 4 --output-on-failure &&
-      ctest -L gpu -R "Profiling|CollectorFailures|PaperFindings" --output-on-failure ;;
+    quick-tests) ensure_built "$dir" && "$bin" info && cd build/gpu || return 1
+      ctest -L gpu -E "Profiling|CollectorFailures|PaperFindings" -j 4 --output-on-failure
+      local parallel=$?
+      ctest -L gpu -R "Profiling|CollectorFailures|PaperFindings" --output-on-failure || return 1
+      return $parallel ;;
     sanitize) ensure_built "$dir" && scripts/sanitize-gpu.sh "$bin" ;;
     validate) ensure_built "$dir" && OUT=$dir TIMING_RUNS=${TIMING_RUNS:-5} \
                 scripts/validate-metrics.sh "$bin" ;;
