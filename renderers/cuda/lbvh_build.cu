@@ -45,16 +45,11 @@ __device__ Vec3f centre_of(const Vec3f& lo, const Vec3f& hi) {
   return Vec3f(0.5f * lo.x + 0.5f * hi.x, 0.5f * lo.y + 0.5f * hi.y, 0.5f * lo.z + 0.5f * hi.z);
 }
 
-__global__ void primitive_boxes(SceneView scene, uint32_t n, Vec3f* box_lo, Vec3f* box_hi,
-                                CentreBounds* bounds) {
-  const uint32_t i = blockIdx.x * blockDim.x + threadIdx.x;
+// Adds the centre of each thread that has one (`has`) to *bounds: reduced across the warp, then
+// one atomic per axis and warp. Every thread of the warp calls it.
+__device__ void add_centre(bool has, const Vec3f& c, CentreBounds* bounds) {
   uint32_t lo[3] = {0xffffffffu, 0xffffffffu, 0xffffffffu}, hi[3] = {0, 0, 0};
-  if (i < n) {
-    Vec3f a, b;
-    padded_primitive_box(scene, i, &a, &b);
-    box_lo[i] = a;
-    box_hi[i] = b;
-    const Vec3f c = centre_of(a, b);
+  if (has) {
     lo[0] = hi[0] = ordered_bits(c.x);
     lo[1] = hi[1] = ordered_bits(c.y);
     lo[2] = hi[2] = ordered_bits(c.z);
@@ -70,6 +65,18 @@ __global__ void primitive_boxes(SceneView scene, uint32_t n, Vec3f* box_lo, Vec3
     }
 }
 
+__global__ void primitive_boxes(SceneView scene, uint32_t n, Vec3f* box_lo, Vec3f* box_hi,
+                                CentreBounds* bounds) {
+  const uint32_t i = blockIdx.x * blockDim.x + threadIdx.x;
+  Vec3f a, b;
+  if (i < n) {
+    padded_primitive_box(scene, i, &a, &b);
+    box_lo[i] = a;
+    box_hi[i] = b;
+  }
+  add_centre(i < n, centre_of(a, b), bounds);
+}
+
 __device__ Vec3f bounds_lo(const CentreBounds& b) {
   return Vec3f(from_ordered_bits(b.lo[0]), from_ordered_bits(b.lo[1]), from_ordered_bits(b.lo[2]));
 }
@@ -82,26 +89,14 @@ __device__ Vec3f bounds_hi(const CentreBounds& b) {
 __global__ void grid_bounds(const Vec3f* box_lo, const Vec3f* box_hi, uint32_t n,
                             const CentreBounds* all, CentreBounds* grid) {
   const uint32_t i = blockIdx.x * blockDim.x + threadIdx.x;
-  uint32_t lo[3] = {0xffffffffu, 0xffffffffu, 0xffffffffu}, hi[3] = {0, 0, 0};
+  Vec3f a, b;
+  bool small = false;
   if (i < n) {
-    const float threshold = lbvh_large_threshold(bounds_lo(*all), bounds_hi(*all));
-    const Vec3f a = box_lo[i], b = box_hi[i];
-    if (!(lbvh_extent(a, b) > threshold)) {
-      const Vec3f c = centre_of(a, b);
-      lo[0] = hi[0] = ordered_bits(c.x);
-      lo[1] = hi[1] = ordered_bits(c.y);
-      lo[2] = hi[2] = ordered_bits(c.z);
-    }
+    a = box_lo[i];
+    b = box_hi[i];
+    small = !(lbvh_extent(a, b) > lbvh_large_threshold(bounds_lo(*all), bounds_hi(*all)));
   }
-  for (int a = 0; a < 3; ++a) {
-    lo[a] = __reduce_min_sync(0xffffffffu, lo[a]);
-    hi[a] = __reduce_max_sync(0xffffffffu, hi[a]);
-  }
-  if (threadIdx.x % 32 == 0)
-    for (int a = 0; a < 3; ++a) {
-      atomicMin(&grid->lo[a], lo[a]);
-      atomicMax(&grid->hi[a], hi[a]);
-    }
+  add_centre(small, centre_of(a, b), grid);
 }
 
 // 1024 cells over the extent, or 0 for a flat axis: the host driver's cell_scale.
