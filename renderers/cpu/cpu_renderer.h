@@ -1,13 +1,17 @@
 // The CPU variants: one pixel loop over the shared tracer, single-threaded or OpenMP, in the
 // arithmetic the variant names, over the Accel it names (BruteForce; BvhAccel, for which
 // prepare() builds the BVH; EmbreeAccel in embree_accel.h). A variant file only picks the
-// template arguments.
+// template arguments: also whether the tracer is compiled once for every feature or once per
+// feature set, picked at prepare() by the scene's features (CpuKernels), and how a sample's
+// ray tree is walked (PathWalk, tracer.h).
 #pragma once
 
 #include <omp.h>
 
 #include <atomic>
 #include <chrono>
+#include <iterator>
+#include <string>
 #include <type_traits>
 
 #include "profiling/nvtx.h"
@@ -19,6 +23,39 @@
 namespace raylab {
 
 enum class CpuThreading { Single, OpenMP };
+
+// The feature sets (features.h) a specialised CPU renderer compiles the tracer for, smallest
+// first: cuda_bvh.cu's four. Point and directional lights cost one branch and stay in every set.
+constexpr uint32_t kCpuLightsBasic = kFeaturePointLight | kFeatureDirectionalLight;
+constexpr uint32_t kCpuSpheresMirrors =
+    kFeatureSpheres | kFeatureReflection | kCpuLightsBasic | kFeatureAreaLight;  // paper benchmark
+constexpr uint32_t kCpuSpheresAll = kAllFeatures & ~kFeatureTriangles;
+constexpr uint32_t kCpuOpaqueAll = kAllFeatures & ~kFeatureRefraction;
+constexpr uint32_t kCpuFeatureSets[] = {kCpuSpheresMirrors, kCpuSpheresAll, kCpuOpaqueAll,
+                                        kAllFeatures};
+
+// The smallest of kCpuFeatureSets that covers a scene's `features` (kAllFeatures covers any).
+constexpr uint32_t cpu_feature_set(uint32_t features) {
+  for (uint32_t set : kCpuFeatureSets)
+    if (covers(set, features)) return set;
+  return kAllFeatures;
+}
+
+// General: one tracer, compiled for every feature. Specialised: one per kCpuFeatureSets entry;
+// prepare() picks cpu_feature_set(scene's features), and PrepareStats::kernel names it.
+enum class CpuKernels { General, Specialised };
+
+// The Accel a tracer compiled for `Features` traverses with: an Accel whose primitive tests take
+// the feature set (BvhAccelT leaves the triangle test out of a spheres-only set) names its form
+// for a set here; any other is the same for every set.
+template <typename Accel, uint32_t Features>
+struct AccelForFeatures {
+  using type = Accel;
+};
+template <uint32_t Features>
+struct AccelForFeatures<BvhAccel, Features> {
+  using type = BvhAccelT<Features>;
+};
 
 // What prepare() builds for an Accel and attaches to the view the tracer reads. The primary
 // template is for BruteForce: nothing to build. Another Accel specialises it (before its
@@ -49,9 +86,15 @@ struct AccelStructure<BvhAccel> {
   }
 };
 
-template <typename P, CpuThreading Threading, typename Accel = BruteForce>
+template <typename P, CpuThreading Threading, typename Accel = BruteForce,
+          CpuKernels Kernels = CpuKernels::General, PathWalk Walk = PathWalk::Recursive>
 class CpuRenderer final : public Renderer {
  public:
+  using Real = typename P::Real;
+  // render_pixel (tracer.h) compiled for one feature set.
+  using PixelFn = Vec3<Real> (*)(const SceneView&, uint32_t, uint32_t, uint32_t, uint32_t, uint32_t,
+                                 uint32_t, uint64_t, uint64_t*);
+
   explicit CpuRenderer(const char* name) : name_(name) {}
 
   void prepare(const Scene& scene, const RenderSettings& settings) override {
@@ -61,7 +104,13 @@ class CpuRenderer final : public Renderer {
     width_ = settings.width ? settings.width : scene.camera.width;
     height_ = settings.height ? settings.height : scene.camera.height;
     accel_.build(scene, view_);
+    kernel_set_ =
+        Kernels == CpuKernels::Specialised ? cpu_feature_set(scene.features()) : kAllFeatures;
+    pixel_ = pixel_fn_for(kernel_set_);
   }
+
+  // The feature set the tracer was compiled for, as prepare() picked it.
+  uint32_t kernel_set() const { return kernel_set_; }
 
   // Wall time of the acceleration structure's build in the last prepare(); 0 without one.
   double accel_build_ms() const {
@@ -70,7 +119,16 @@ class CpuRenderer final : public Renderer {
   }
   const AccelStructure<Accel>& accel() const { return accel_; }
   const Bvh& bvh() const requires std::is_same_v<Accel, BvhAccel> { return accel_.bvh; }
-  PrepareStats prepare_stats() const override { return accel_.stats(); }
+  PrepareStats prepare_stats() const override {
+    PrepareStats stats = accel_.stats();
+    if (Kernels == CpuKernels::Specialised) {
+      stats.kernel = "render_pixel<" +
+                     (kernel_set_ == kAllFeatures ? std::string("all features")
+                                                  : describe_features(kernel_set_)) +
+                     (Walk == PathWalk::Weighted ? ">, weighted walk" : ">, recursive walk");
+    }
+    return stats;
+  }
 
   RenderStats render(Image& image) override {
     NvtxRange range(std::string(name_) + " render");
@@ -107,12 +165,27 @@ class CpuRenderer final : public Renderer {
  private:
   void shade(Image& image, uint64_t index, uint64_t* rays) const {
     const uint32_t x = uint32_t(index % width_), y = uint32_t(index / width_);
-    const auto c = render_pixel<P, Accel>(view_, width_, height_, x, y, settings_.spp,
-                                          settings_.max_depth, settings_.seed, rays);
+    const auto c = pixel_(view_, width_, height_, x, y, settings_.spp, settings_.max_depth,
+                          settings_.seed, rays);
     image.pixels[index] = Vec3f(float(c.x), float(c.y), float(c.z));
   }
 
+  template <size_t I = 0>
+  static PixelFn pixel_fn_for(uint32_t set) {
+    if constexpr (Kernels == CpuKernels::General || I == std::size(kCpuFeatureSets)) {
+      return &render_pixel<P, typename AccelForFeatures<Accel, kAllFeatures>::type, kAllFeatures,
+                           Walk>;
+    } else {
+      constexpr uint32_t kSet = kCpuFeatureSets[I];
+      if (set == kSet)
+        return &render_pixel<P, typename AccelForFeatures<Accel, kSet>::type, kSet, Walk>;
+      return pixel_fn_for<I + 1>(set);
+    }
+  }
+
   const char* name_;
+  PixelFn pixel_ = nullptr;
+  uint32_t kernel_set_ = kAllFeatures;
   SceneView view_;
   AccelStructure<Accel> accel_;  // what view_'s acceleration fields point into
   RenderSettings settings_;

@@ -1,10 +1,12 @@
 // cpu-bvh against cpu-omp (the same tracer over brute force), and the BVH reference against a
-// brute-force fp64 render: the BVH must not change the image.
+// brute-force fp64 render: the BVH must not change the image. cpu-bvh must give cpu-omp's image
+// bit for bit, with the tracer compiled for the scene's feature set.
 #include <gtest/gtest.h>
 
 #include <algorithm>
 #include <cstdio>
 #include <filesystem>
+#include <string>
 
 #include "renderers/cpu/cpu_renderer.h"
 #include "renderers/scene/generator.h"
@@ -20,8 +22,9 @@ using testing::render_with;
 using testing::scene_path;
 using testing::small_settings;
 
-// cpu-bvh's image against cpu-omp's: within images_agree, and the number of pixels that are not
-// bit-identical in the log (BvhAccel returns BruteForce's hits exactly, so expect 0).
+// cpu-bvh's image against cpu-omp's: bit-identical (BvhAccel returns BruteForce's hits exactly,
+// the specialised tracer does the general one's arithmetic, and the walk is the same
+// recursion), so within images_agree too.
 void expect_same_as_omp(const std::string& label, const Scene& scene, const RenderSettings& s) {
   const Image omp = render_with("cpu-omp", scene, s);
   const Image bvh = render_with("cpu-bvh", scene, s);
@@ -31,6 +34,14 @@ void expect_same_as_omp(const std::string& label, const Scene& scene, const Rend
   const uint64_t diff = bit_differences(bvh, omp);
   std::printf("[ cpu-bvh  ] %s: %llu of %zu pixels not bit-identical to cpu-omp\n", label.c_str(),
               (unsigned long long)diff, bvh.pixels.size());
+  EXPECT_EQ(diff, 0u) << label;
+}
+
+// What prepare() reports: the tree and the feature set of the tracer it picked.
+PrepareStats prepared(const Scene& scene) {
+  auto renderer = Registry::instance().get("cpu-bvh").create();
+  renderer->prepare(scene, small_settings(8, 8));
+  return renderer->prepare_stats();
 }
 
 TEST(CpuBvh, Figure1MatchesCpuOmp) {
@@ -57,6 +68,43 @@ TEST(CpuBvh, HardScenesMatchCpuOmp) {
   for (const auto& f : files)
     expect_same_as_omp(f.stem().string(), load_scene_file(f.string()),
                        small_settings(160, 90, 1, 8));
+}
+
+TEST(CpuBvh, FeatureSetIsTheSmallestThatCovers) {
+  // The paper's benchmark: spheres, mirrors, area lights.
+  const Scene bench = generate_paper_scene(1000, 1);
+  EXPECT_EQ(cpu_feature_set(bench.features()), kCpuSpheresMirrors)
+      << describe_features(bench.features());
+  // Glass spheres: refraction, no triangles.
+  const Scene glass = load_scene_file(scene_path("hard/glass-sphere.json"));
+  ASSERT_TRUE(glass.features() & kFeatureRefraction);
+  ASSERT_FALSE(glass.features() & kFeatureTriangles);
+  EXPECT_EQ(cpu_feature_set(glass.features()), kCpuSpheresAll);
+  // Triangles without refraction, then with it.
+  Scene tetra = load_scene_file(scene_path("obj-tetra.json"));
+  ASSERT_TRUE(tetra.features() & kFeatureTriangles);
+  const uint32_t with_refraction = cpu_feature_set(tetra.features() | kFeatureRefraction);
+  EXPECT_EQ(with_refraction, kAllFeatures);
+  for (Material& m : tetra.materials) m.transparency = 0;
+  EXPECT_EQ(cpu_feature_set(tetra.features()), kCpuOpaqueAll);
+  // Each set covers what it is picked for, and no smaller set does.
+  for (uint32_t used : {0u, uint32_t(kFeatureSpheres), bench.features(), glass.features(),
+                        tetra.features(), kAllFeatures}) {
+    const uint32_t set = cpu_feature_set(used);
+    EXPECT_TRUE(covers(set, used));
+    for (uint32_t smaller : kCpuFeatureSets) {
+      if (smaller == set) break;
+      EXPECT_FALSE(covers(smaller, used)) << describe_features(used);
+    }
+  }
+  EXPECT_EQ(cpu_feature_set(0), kCpuSpheresMirrors);
+}
+
+TEST(CpuBvh, PrepareNamesTheKernel) {
+  EXPECT_EQ(prepared(generate_paper_scene(200, 1)).kernel,
+            "render_pixel<" + describe_features(kCpuSpheresMirrors) + ">, recursive walk");
+  EXPECT_EQ(prepared(load_scene_file(scene_path("hard/glass-sphere.json"))).kernel,
+            "render_pixel<" + describe_features(kCpuSpheresAll) + ">, recursive walk");
 }
 
 // The speed-up is reported, not asserted: timings on a shared 2-core machine are noisy.
