@@ -17,6 +17,7 @@
 #include "profiling/nvtx.h"
 #include "renderers/core/bvh.h"
 #include "renderers/core/tracer.h"
+#include "renderers/cpu/bvh4_build.h"
 #include "renderers/renderer.h"
 #include "renderers/scene/bvh_build.h"
 
@@ -56,6 +57,10 @@ template <uint32_t Features>
 struct AccelForFeatures<BvhAccel, Features> {
   using type = BvhAccelT<Features>;
 };
+template <uint32_t Features>
+struct AccelForFeatures<Bvh4Accel, Features> {
+  using type = Bvh4AccelT<Features>;
+};
 
 // What prepare() builds for an Accel and attaches to the view the tracer reads. The primary
 // template is for BruteForce: nothing to build. Another Accel specialises it (before its
@@ -82,6 +87,29 @@ struct AccelStructure<BvhAccel> {
     s.accel_build_ms = bvh.build_ms;
     s.accel_nodes = bvh.nodes.size();
     s.accel_bytes = bvh.nodes.size() * sizeof(BvhNode) + bvh.prims.size() * sizeof(uint32_t);
+    return s;
+  }
+};
+
+// Bvh4Accel: the binned-SAH BVH collapsed to 4-wide nodes (renderers/cpu/bvh4.h), found
+// through the view's host_accel, which points at `tree`.
+template <>
+struct AccelStructure<Bvh4Accel> {
+  Bvh4 bvh4;
+  Bvh4View tree;
+
+  void build(const Scene& scene, SceneView& view) {
+    NvtxRange range("bvh4 build");
+    bvh4 = build_bvh4(scene);
+    tree = bvh4.view();
+    view.host_accel = &tree;
+  }
+  PrepareStats stats() const {
+    PrepareStats s;
+    s.accel = "sah-cpu-4wide";
+    s.accel_build_ms = bvh4.build_ms;
+    s.accel_nodes = bvh4.nodes.size();
+    s.accel_bytes = bvh4.nodes.size() * sizeof(Bvh4Node) + bvh4.prims.size() * sizeof(uint32_t);
     return s;
   }
 };

@@ -1,7 +1,9 @@
 // cpu-bvh against cpu-omp (the same tracer over brute force), and the BVH reference against a
-// brute-force fp64 render: the BVH must not change the image. cpu-bvh must give cpu-omp's image
-// bit for bit, with the tracer compiled for the scene's feature set.
+// brute-force fp64 render: the BVH must not change the image. cpu-bvh runs the 4-wide BVH
+// (renderers/cpu/bvh4.h) by default and the binary one with RAYLAB_CPU_BVH=bvh2; both must give
+// cpu-omp's image bit for bit, with the tracer compiled for the scene's feature set.
 #include <gtest/gtest.h>
+#include <stdlib.h>
 
 #include <algorithm>
 #include <cstdio>
@@ -22,23 +24,46 @@ using testing::render_with;
 using testing::scene_path;
 using testing::small_settings;
 
-// cpu-bvh's image against cpu-omp's: bit-identical (BvhAccel returns BruteForce's hits exactly,
-// the specialised tracer does the general one's arithmetic, and the walk is the same
-// recursion), so within images_agree too.
+// RAYLAB_CPU_BVH for the life of one object (cpu-bvh reads it when a renderer is made).
+class TreeChoice {
+ public:
+  explicit TreeChoice(const char* tree) {
+    if (const char* v = getenv("RAYLAB_CPU_BVH")) saved_ = v, had_ = true;
+    setenv("RAYLAB_CPU_BVH", tree, 1);
+  }
+  ~TreeChoice() {
+    if (had_)
+      setenv("RAYLAB_CPU_BVH", saved_.c_str(), 1);
+    else
+      unsetenv("RAYLAB_CPU_BVH");
+  }
+
+ private:
+  std::string saved_;
+  bool had_ = false;
+};
+
+// cpu-bvh's image against cpu-omp's, over both trees: bit-identical (the BVHs return
+// BruteForce's hits exactly, the specialised tracer does the general one's arithmetic, and the
+// walk is the same recursion), so within images_agree too.
 void expect_same_as_omp(const std::string& label, const Scene& scene, const RenderSettings& s) {
   const Image omp = render_with("cpu-omp", scene, s);
-  const Image bvh = render_with("cpu-bvh", scene, s);
-  ASSERT_EQ(omp.pixels.size(), bvh.pixels.size());
-  EXPECT_EQ(count_non_finite(bvh), 0u) << label;
-  EXPECT_TRUE(images_agree(bvh, omp)) << label;
-  const uint64_t diff = bit_differences(bvh, omp);
-  std::printf("[ cpu-bvh  ] %s: %llu of %zu pixels not bit-identical to cpu-omp\n", label.c_str(),
-              (unsigned long long)diff, bvh.pixels.size());
-  EXPECT_EQ(diff, 0u) << label;
+  for (const char* tree : {"bvh4", "bvh2"}) {
+    const TreeChoice choice(tree);
+    const Image bvh = render_with("cpu-bvh", scene, s);
+    ASSERT_EQ(omp.pixels.size(), bvh.pixels.size());
+    EXPECT_EQ(count_non_finite(bvh), 0u) << label << " " << tree;
+    EXPECT_TRUE(images_agree(bvh, omp)) << label << " " << tree;
+    const uint64_t diff = bit_differences(bvh, omp);
+    std::printf("[ cpu-bvh  ] %s, %s: %llu of %zu pixels not bit-identical to cpu-omp\n",
+                label.c_str(), tree, (unsigned long long)diff, bvh.pixels.size());
+    EXPECT_EQ(diff, 0u) << label << " " << tree;
+  }
 }
 
 // What prepare() reports: the tree and the feature set of the tracer it picked.
-PrepareStats prepared(const Scene& scene) {
+PrepareStats prepared(const char* tree, const Scene& scene) {
+  const TreeChoice choice(tree);
   auto renderer = Registry::instance().get("cpu-bvh").create();
   renderer->prepare(scene, small_settings(8, 8));
   return renderer->prepare_stats();
@@ -100,11 +125,28 @@ TEST(CpuBvh, FeatureSetIsTheSmallestThatCovers) {
   EXPECT_EQ(cpu_feature_set(0), kCpuSpheresMirrors);
 }
 
-TEST(CpuBvh, PrepareNamesTheKernel) {
-  EXPECT_EQ(prepared(generate_paper_scene(200, 1)).kernel,
+TEST(CpuBvh, PrepareNamesTheTreeAndTheKernel) {
+  const Scene bench = generate_paper_scene(200, 1);
+  const PrepareStats wide = prepared("bvh4", bench);
+  EXPECT_EQ(wide.accel, "sah-cpu-4wide");
+  EXPECT_EQ(wide.kernel,
             "render_pixel<" + describe_features(kCpuSpheresMirrors) + ">, recursive walk");
-  EXPECT_EQ(prepared(load_scene_file(scene_path("hard/glass-sphere.json"))).kernel,
+  EXPECT_GT(wide.accel_nodes, 0u);
+  const PrepareStats binary = prepared("bvh2", bench);
+  EXPECT_EQ(binary.accel, "sah-cpu");
+  EXPECT_EQ(binary.kernel, wide.kernel);
+  EXPECT_GT(binary.accel_nodes, 3 * wide.accel_nodes);
+  const PrepareStats glass =
+      prepared("bvh4", load_scene_file(scene_path("hard/glass-sphere.json")));
+  EXPECT_EQ(glass.kernel,
             "render_pixel<" + describe_features(kCpuSpheresAll) + ">, recursive walk");
+  const Scene tetra = load_scene_file(scene_path("obj-tetra.json"));
+  ASSERT_TRUE(tetra.features() & kFeatureTriangles);
+  const uint32_t set = cpu_feature_set(tetra.features());
+  EXPECT_EQ(prepared("bvh4", tetra).kernel,
+            "render_pixel<" +
+                (set == kAllFeatures ? std::string("all features") : describe_features(set)) +
+                ">, recursive walk");
 }
 
 // The speed-up is reported, not asserted: timings on a shared 2-core machine are noisy.

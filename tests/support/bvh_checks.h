@@ -164,13 +164,12 @@ struct Counts {
 // Random rays of three kinds: from random points in (and around) the scene's bounds in random
 // directions; aimed at a random primitive's centre; and secondary rays leaving a hit point with
 // BruteForce's self-intersection bookkeeping. Each gets the closest hit and an occlusion query
-// up to a random distance from BvhAccel over `bvh` and from BruteForce, which must agree exactly.
-template <typename P>
-void compare_accels(const Scene& scene, const Bvh& bvh, uint32_t ray_count, uint32_t seed,
-                    Counts<P>* counts) {
+// up to a random distance from Accel over `view` (the scene's view with Accel's structure
+// attached) and from BruteForce, which must agree exactly.
+template <typename P, typename Accel>
+void compare_accel_on_view(const Scene& scene, const SceneView& view, uint32_t ray_count,
+                           uint32_t seed, Counts<P>* counts) {
   using T = typename P::Real;
-  SceneView view = scene.view();
-  attach_bvh(view, bvh.view());
   const SceneView brute = scene.view();
   const uint32_t count = uint32_t(scene.spheres.size() + scene.triangles.size());
   if (count == 0) return;
@@ -205,14 +204,15 @@ void compare_accels(const Scene& scene, const Bvh& bvh, uint32_t ray_count, uint
       ray.dir = normalize(d);
     }
     const Hit<T> want = BruteForce::closest<P>(brute, ray, T(3.0e38f));
-    const Hit<T> got = BvhAccel::closest<P>(view, ray, T(3.0e38f));
+    const Hit<T> got = Accel::template closest<P>(view, ray, T(3.0e38f));
     ++counts->rays;
     ASSERT_EQ(got.prim, want.prim) << scene.name << " ray " << r;
     ASSERT_EQ(got.t, want.t) << scene.name << " ray " << r;
     if (want.found()) ++counts->hits;
 
     const T t_occ = T(unit(rng) * 2.0) * (want.found() ? want.t : T(length(size)));
-    ASSERT_EQ(BvhAccel::occluded<P>(view, ray, t_occ), BruteForce::occluded<P>(brute, ray, t_occ))
+    ASSERT_EQ(Accel::template occluded<P>(view, ray, t_occ),
+              BruteForce::occluded<P>(brute, ray, t_occ))
         << scene.name << " ray " << r;
 
     if (!want.found()) continue;
@@ -227,15 +227,24 @@ void compare_accels(const Scene& scene, const Bvh& bvh, uint32_t ray_count, uint
       next.origin_inside = dot(n, next.dir) < T(0);
     }
     const Hit<T> want2 = BruteForce::closest<P>(brute, next, T(3.0e38f));
-    const Hit<T> got2 = BvhAccel::closest<P>(view, next, T(3.0e38f));
+    const Hit<T> got2 = Accel::template closest<P>(view, next, T(3.0e38f));
     ++counts->self_rays;
     ASSERT_EQ(got2.prim, want2.prim) << scene.name << " secondary ray " << r;
     ASSERT_EQ(got2.t, want2.t) << scene.name << " secondary ray " << r;
     const T t2 = T(unit(rng) * 2.0) * (want2.found() ? want2.t : T(length(size)));
     const bool occ = BruteForce::occluded<P>(brute, next, t2);
-    ASSERT_EQ(BvhAccel::occluded<P>(view, next, t2), occ) << scene.name << " secondary " << r;
+    ASSERT_EQ(Accel::template occluded<P>(view, next, t2), occ) << scene.name << " secondary " << r;
     if (occ) ++counts->occluded;
   }
+}
+
+// BvhAccel over `bvh` against BruteForce, as compare_accel_on_view.
+template <typename P>
+void compare_accels(const Scene& scene, const Bvh& bvh, uint32_t ray_count, uint32_t seed,
+                    Counts<P>* counts) {
+  SceneView view = scene.view();
+  attach_bvh(view, bvh.view());
+  compare_accel_on_view<P, BvhAccel>(scene, view, ray_count, seed, counts);
 }
 
 }  // namespace raylab::testing

@@ -1,0 +1,279 @@
+// A 4-wide BVH for the CPU: the binned-SAH binary tree (renderers/scene/bvh_build.h) collapsed
+// into nodes of up to four children (renderers/cpu/bvh4_build.h), whose four boxes one SSE test
+// checks at once, and `Bvh4AccelT`, the Accel policy (tracer.h) that traverses it. Host only:
+// SSE2, which every x86-64 CPU has, and float rays only (cpu-bvh's arithmetic).
+//
+// The exactness contract of bvh.h holds unchanged, so closest() returns BruteForce's (t, prim)
+// exactly and the image is cpu-omp's, bit for bit:
+//   - the child boxes are the binary tree's own node boxes (the collapse only skips the boxes
+//     between them, which contain them), and the SSE box test computes, lane by lane, the very
+//     float operations of BvhRay<float>::hits (bvh.h): the same slabs, the same kBvhMargin
+//     widening, the same comparisons, so the same answer, a NaN accepting as there;
+//   - every primitive test is BvhAccelT's test_primitive, which is BruteForce's own tests and
+//     self-intersection rules;
+//   - an equal t resolves to the lower primitive id, as BvhAccelT does it.
+#pragma once
+
+#include <emmintrin.h>
+
+#include <cstdint>
+#include <type_traits>
+
+#include "renderers/core/bvh.h"
+
+namespace raylab {
+
+// A child reference: an interior child is its node's index; a leaf child has the top bit set,
+// its first index into the primitive list in bits 3..30 and its primitive count (1..7) in bits
+// 0..2. The binary build's leaves hold at most 4 primitives.
+constexpr uint32_t kBvh4LeafBit = 0x80000000u;
+constexpr uint32_t kBvh4MaxLeafFirst = (1u << 28) - 1;
+constexpr uint32_t kBvh4MaxLeafCount = 7;
+
+constexpr uint32_t bvh4_leaf_ref(uint32_t first, uint32_t count) {
+  return kBvh4LeafBit | (first << 3) | count;
+}
+constexpr bool bvh4_is_leaf(uint32_t ref) {
+  return (ref & kBvh4LeafBit) != 0;
+}
+constexpr uint32_t bvh4_leaf_first(uint32_t ref) {
+  return (ref & ~kBvh4LeafBit) >> 3;
+}
+constexpr uint32_t bvh4_leaf_count(uint32_t ref) {
+  return ref & 7u;
+}
+
+// One node, 128 B: the four children's boxes as six planes of four floats (bounds[2a][k] is
+// child k's low bound on axis a, bounds[2a + 1][k] its high bound), so each plane is one aligned
+// 16-byte SSE load and the four slab tests of an axis are one subtraction and one multiplication;
+// then the four child references and the mask of the slots in use (a node has 1 to 4 children).
+// 96 + 16 + 4 B, padded to 128 and aligned to 64: the node is exactly two cache lines and never
+// touches a third. (A binary node is 32 B for two boxes; this is 32 B a box, for a quarter of the
+// steps' overhead and one test of four boxes instead of four of one.) An unused slot's box is
+// left empty (lo = +inf, hi = -inf) but is never relied on: the mask drops it.
+struct alignas(64) Bvh4Node {
+  float bounds[6][4];
+  uint32_t child[4];
+  uint32_t mask = 0;  // bit k: slot k holds a child
+  uint32_t pad[3] = {0, 0, 0};
+};
+static_assert(sizeof(Bvh4Node) == 128, "Bvh4Node is two 64 B cache lines");
+
+// A non-owning view of a built 4-wide tree: node 0 is the root; prims holds primitive ids as in
+// intersect.h. Attached to a SceneView through host_accel (bvh4_build.h).
+struct Bvh4View {
+  const Bvh4Node* nodes = nullptr;
+  const uint32_t* prims = nullptr;
+  uint32_t node_count = 0;
+};
+
+// The binary tree is at most kBvhMaxDepth deep and every 4-wide level spans at least one binary
+// level, so a leaf reference sits at most kBvhMaxDepth levels below the root and an interior
+// node at most kBvhMaxDepth - 1. A visit defers at most three of its four children, so while a
+// node of depth d is visited at most 3 (d + 1) <= 3 kBvhMaxDepth references wait: the stack
+// below never overflows (the collapse refuses a deeper tree).
+constexpr uint32_t kBvh4StackSize = 3 * kBvhMaxDepth;
+
+// A float ray prepared for the SSE box test: origin and BvhRay's safe inverse direction in all
+// four lanes, and for each axis which plane the ray meets first (the low one when the inverse
+// direction is positive). With lo <= hi the low plane's t is then the smaller of the two, which
+// is what BvhRay<float>::hits takes by comparison: inv is never 0 and never infinite and the
+// bounds are finite, so no NaN arises and the two ways give the same floats (up to the sign
+// of a zero, which no comparison below sees).
+struct Bvh4Ray {
+  __m128 origin[3];
+  __m128 inv_dir[3];
+  uint32_t near_plane[3];  // 2a or 2a + 1
+  uint32_t far_plane[3];
+
+  explicit Bvh4Ray(const Ray<float>& ray) {
+    const BvhRay<float> r(ray);
+    const float o[3] = {r.origin.x, r.origin.y, r.origin.z};
+    const float inv[3] = {r.inv_dir.x, r.inv_dir.y, r.inv_dir.z};
+    for (uint32_t a = 0; a < 3; ++a) {
+      origin[a] = _mm_set1_ps(o[a]);
+      inv_dir[a] = _mm_set1_ps(inv[a]);
+      near_plane[a] = 2 * a + (inv[a] < 0.0f ? 1 : 0);
+      far_plane[a] = 2 * a + (inv[a] < 0.0f ? 0 : 1);
+    }
+  }
+
+  // The four children's boxes at once, conservative as BvhRay<float>::hits: bit k set when the
+  // widened interval of child k meets [0, t_limit]; entries (16-byte aligned) gets each lane's
+  // widened entry t for near-first ordering and culling.
+  uint32_t hits(const Bvh4Node& n, float t_limit, float* entries) const {
+    const __m128 tn_x =
+        _mm_mul_ps(_mm_sub_ps(_mm_load_ps(n.bounds[near_plane[0]]), origin[0]), inv_dir[0]);
+    const __m128 tf_x =
+        _mm_mul_ps(_mm_sub_ps(_mm_load_ps(n.bounds[far_plane[0]]), origin[0]), inv_dir[0]);
+    const __m128 tn_y =
+        _mm_mul_ps(_mm_sub_ps(_mm_load_ps(n.bounds[near_plane[1]]), origin[1]), inv_dir[1]);
+    const __m128 tf_y =
+        _mm_mul_ps(_mm_sub_ps(_mm_load_ps(n.bounds[far_plane[1]]), origin[1]), inv_dir[1]);
+    const __m128 tn_z =
+        _mm_mul_ps(_mm_sub_ps(_mm_load_ps(n.bounds[near_plane[2]]), origin[2]), inv_dir[2]);
+    const __m128 tf_z =
+        _mm_mul_ps(_mm_sub_ps(_mm_load_ps(n.bounds[far_plane[2]]), origin[2]), inv_dir[2]);
+    // bvh.h: tn = y > tn ? y : tn, tf = y < tf ? y : tf, axis by axis. MAXPS(a, b) is exactly
+    // a > b ? a : b and MINPS(a, b) a < b ? a : b, NaN included.
+    __m128 tn = _mm_max_ps(tn_z, _mm_max_ps(tn_y, tn_x));
+    __m128 tf = _mm_min_ps(tf_z, _mm_min_ps(tf_y, tf_x));
+    const __m128 abs_mask = _mm_castsi128_ps(_mm_set1_epi32(0x7fffffff));
+    const __m128 atn = _mm_and_ps(tn, abs_mask), atf = _mm_and_ps(tf, abs_mask);
+    const __m128 m = _mm_mul_ps(_mm_set1_ps(kBvhMargin), _mm_max_ps(atf, atn));
+    tn = _mm_sub_ps(tn, m);
+    tf = _mm_add_ps(tf, m);
+    // Rejected when tn > tf, tf < 0 or tn > t_limit: ordered comparisons, so a NaN accepts.
+    const __m128 reject =
+        _mm_or_ps(_mm_or_ps(_mm_cmpgt_ps(tn, tf), _mm_cmplt_ps(tf, _mm_setzero_ps())),
+                  _mm_cmpgt_ps(tn, _mm_set1_ps(t_limit)));
+    _mm_store_ps(entries, tn);
+    return ~uint32_t(_mm_movemask_ps(reject)) & n.mask;
+  }
+};
+
+// Features: as BvhAccelT's (bvh.h): without triangles the triangle test is not compiled in.
+// Falls back to brute force while no tree is attached (SceneView::host_accel null, or an empty
+// tree), as BvhAccel does without nodes.
+template <uint32_t Features = kAllFeatures>
+struct Bvh4AccelT {
+  using Primitives = BvhAccelT<Features>;  // test_primitive: BruteForce's tests and rules
+
+  static const Bvh4View* tree(const SceneView& scene) {
+    const Bvh4View* v = static_cast<const Bvh4View*>(scene.host_accel);
+    return v && v->node_count > 0 ? v : nullptr;
+  }
+
+  template <typename P>
+  static Hit<float> closest(const SceneView& scene, const Ray<float>& ray, float t_max) {
+    static_assert(std::is_same_v<typename P::Real, float>, "the 4-wide BVH traces float rays");
+    const Bvh4View* bvh = tree(scene);
+    if (!bvh) return BruteForce::closest<P>(scene, ray, t_max);
+    const Bvh4Ray box_ray(ray);
+    Hit<float> hit{t_max, kNoPrimitive};
+    // As BvhAccelT: a primitive test accepts t < limit, t_max at first, then the float after
+    // the best t, so an equal t is seen and the lower primitive id kept.
+    float limit = t_max;
+    uint32_t stack_ref[kBvh4StackSize];
+    float stack_entry[kBvh4StackSize];
+    uint32_t sp = 0;
+    uint32_t ref = 0;  // the root, interior
+    alignas(16) float entries[4];
+    for (;;) {
+      if (bvh4_is_leaf(ref)) {
+        const uint32_t first = bvh4_leaf_first(ref), end = first + bvh4_leaf_count(ref);
+        for (uint32_t k = first; k < end; ++k) {
+          const uint32_t prim = bvh->prims[k];
+          float t;
+          if (Primitives::template test_primitive<P>(scene, ray, prim, limit, &t) &&
+              (t < hit.t || (t == hit.t && prim < hit.prim))) {
+            hit = {t, prim};
+            limit = bvh_next_up(t);
+          }
+        }
+      } else {
+        const Bvh4Node& n = bvh->nodes[ref];
+        uint32_t mask = box_ray.hits(n, hit.t, entries);
+        if (mask != 0) {
+          const uint32_t a = uint32_t(__builtin_ctz(mask));
+          mask &= mask - 1;
+          if (mask == 0) {  // one child hit: go on with it
+            ref = n.child[a];
+            continue;
+          }
+          const uint32_t b = uint32_t(__builtin_ctz(mask));
+          mask &= mask - 1;
+          if (mask == 0) {  // two: the nearer now, the other deferred
+            const bool a_first = entries[a] <= entries[b];
+            const uint32_t near = a_first ? a : b, far = a_first ? b : a;
+            stack_ref[sp] = n.child[far];
+            stack_entry[sp] = entries[far];
+            ++sp;
+            ref = n.child[near];
+            continue;
+          }
+          // Three or four: sorted by entry, the farthest pushed first so the nearest pops next.
+          uint32_t order[4] = {a, b, 0, 0};
+          uint32_t count = 2;
+          while (mask != 0) {
+            order[count++] = uint32_t(__builtin_ctz(mask));
+            mask &= mask - 1;
+          }
+          for (uint32_t i = 1; i < count; ++i) {
+            const uint32_t k = order[i];
+            uint32_t j = i;
+            for (; j > 0 && entries[order[j - 1]] > entries[k]; --j) order[j] = order[j - 1];
+            order[j] = k;
+          }
+          for (uint32_t i = count - 1; i > 0; --i) {
+            stack_ref[sp] = n.child[order[i]];
+            stack_entry[sp] = entries[order[i]];
+            ++sp;
+          }
+          ref = n.child[order[0]];
+          continue;
+        }
+      }
+      // Next deferred reference whose entry is still not beyond the best hit.
+      bool found = false;
+      while (sp > 0) {
+        --sp;
+        if (stack_entry[sp] <= hit.t) {
+          ref = stack_ref[sp];
+          found = true;
+          break;
+        }
+      }
+      if (!found) break;
+    }
+    return hit;
+  }
+
+  // Any hit before t_max: stops at the first.
+  template <typename P>
+  static bool occluded(const SceneView& scene, const Ray<float>& ray, float t_max) {
+    static_assert(std::is_same_v<typename P::Real, float>, "the 4-wide BVH traces float rays");
+    const Bvh4View* bvh = tree(scene);
+    if (!bvh) return BruteForce::occluded<P>(scene, ray, t_max);
+    const Bvh4Ray box_ray(ray);
+    uint32_t stack[kBvh4StackSize];
+    uint32_t sp = 0;
+    uint32_t ref = 0;
+    alignas(16) float entries[4];
+    for (;;) {
+      if (bvh4_is_leaf(ref)) {
+        const uint32_t first = bvh4_leaf_first(ref), end = first + bvh4_leaf_count(ref);
+        for (uint32_t k = first; k < end; ++k) {
+          float t;
+          if (Primitives::template test_primitive<P>(scene, ray, bvh->prims[k], t_max, &t))
+            return true;
+        }
+      } else {
+        const Bvh4Node& n = bvh->nodes[ref];
+        uint32_t mask = box_ray.hits(n, t_max, entries);
+        if (mask != 0) {
+          // The nearest hit child next, the others deferred in slot order.
+          uint32_t near = uint32_t(__builtin_ctz(mask));
+          for (uint32_t rest = mask & (mask - 1); rest != 0; rest &= rest - 1) {
+            const uint32_t k = uint32_t(__builtin_ctz(rest));
+            if (entries[k] < entries[near]) {
+              stack[sp++] = n.child[near];
+              near = k;
+            } else {
+              stack[sp++] = n.child[k];
+            }
+          }
+          ref = n.child[near];
+          continue;
+        }
+      }
+      if (sp == 0) break;
+      ref = stack[--sp];
+    }
+    return false;
+  }
+};
+
+using Bvh4Accel = Bvh4AccelT<>;
+
+}  // namespace raylab
