@@ -1,7 +1,10 @@
-// A 4-wide BVH for the CPU: the binned-SAH binary tree (renderers/scene/bvh_build.h) collapsed
+// Wide BVHs for the CPU: the binned-SAH binary tree (renderers/scene/bvh_build.h) collapsed
 // into nodes of up to four children (renderers/cpu/bvh4_build.h), whose four boxes one SSE test
-// checks at once, and `Bvh4AccelT`, the Accel policy (tracer.h) that traverses it. Host only:
-// SSE2, which every x86-64 CPU has, and float rays only (cpu-bvh's arithmetic).
+// checks at once, or of up to eight, whose eight boxes one AVX2 test checks; and `Bvh4AccelT`,
+// the Accel policy (tracer.h) that traverses either. Host only, float rays only (cpu-bvh's
+// arithmetic). SSE2 is in every x86-64 CPU; the 8-wide traversal is compiled for AVX2 alone
+// (#pragma GCC target below, no FMA: a fused multiply-add would round differently) and is used
+// only where the CPU has AVX2 (bvh4_build.h picks).
 //
 // The exactness contract of bvh.h holds unchanged, so closest() returns BruteForce's (t, prim)
 // exactly and the image is cpu-omp's, bit for bit:
@@ -15,6 +18,7 @@
 #pragma once
 
 #include <emmintrin.h>
+#include <immintrin.h>
 
 #include <cstdint>
 #include <type_traits>
@@ -43,36 +47,50 @@ constexpr uint32_t bvh4_leaf_count(uint32_t ref) {
   return ref & 7u;
 }
 
-// One node, 128 B: the four children's boxes as six planes of four floats (bounds[2a][k] is
-// child k's low bound on axis a, bounds[2a + 1][k] its high bound), so each plane is one aligned
-// 16-byte SSE load and the four slab tests of an axis are one subtraction and one multiplication;
-// then the four child references and the mask of the slots in use (a node has 1 to 4 children).
-// 96 + 16 + 4 B, padded to 128 and aligned to 64: the node is exactly two cache lines and never
-// touches a third. (A binary node is 32 B for two boxes; this is 32 B a box, for a quarter of the
-// steps' overhead and one test of four boxes instead of four of one.) An unused slot's box is
-// left empty (lo = +inf, hi = -inf) but is never relied on: the mask drops it.
-struct alignas(64) Bvh4Node {
-  float bounds[6][4];
-  uint32_t child[4];
+// One node of W children (W = 4 or 8): the children's boxes as six planes of W floats
+// (bounds[2a][k] is child k's low bound on axis a, bounds[2a + 1][k] its high bound), so each
+// plane is one aligned SIMD load (16 B for W = 4, 32 B for W = 8) and the W slab tests of an
+// axis are one subtraction and one multiplication; then the W child references and the mask of
+// the slots in use (a node has 1 to W children).
+//   W = 4: 96 + 16 + 4 B, padded to 128 and aligned to 64: exactly two cache lines, never a
+//   third. (A binary node is 32 B for two boxes; this is 32 B a box, for a quarter of the steps
+//   and one test of four boxes instead of four of one.)
+//   W = 8: 192 + 32 + 4 B, padded to 256: four cache lines.
+// An unused slot's box is left empty (lo = +inf, hi = -inf) but is never relied on: the mask
+// drops it.
+template <uint32_t W>
+struct alignas(64) BvhWideNode {
+  static constexpr uint32_t kWidth = W;
+  float bounds[6][W];
+  uint32_t child[W];
   uint32_t mask = 0;  // bit k: slot k holds a child
-  uint32_t pad[3] = {0, 0, 0};
+  uint32_t pad[W == 4 ? 3 : 7] = {};
 };
+using Bvh4Node = BvhWideNode<4>;
+using Bvh8Node = BvhWideNode<8>;
 static_assert(sizeof(Bvh4Node) == 128, "Bvh4Node is two 64 B cache lines");
+static_assert(sizeof(Bvh8Node) == 256, "Bvh8Node is four 64 B cache lines");
 
-// A non-owning view of a built 4-wide tree: node 0 is the root; prims holds primitive ids as in
-// intersect.h. Attached to a SceneView through host_accel (bvh4_build.h).
+// A non-owning view of a built wide tree: node 0 is the root; prims holds primitive ids as in
+// intersect.h. Attached to a SceneView through host_accel (bvh4_build.h). With nodes8 set, the
+// 8-wide tree (over the same prims) is traversed instead of the 4-wide one: set it only where
+// the CPU has AVX2.
 struct Bvh4View {
   const Bvh4Node* nodes = nullptr;
   const uint32_t* prims = nullptr;
   uint32_t node_count = 0;
+  const Bvh8Node* nodes8 = nullptr;
+  uint32_t node8_count = 0;
 };
 
-// The binary tree is at most kBvhMaxDepth deep and every 4-wide level spans at least one binary
+// The binary tree is at most kBvhMaxDepth deep and every wide level spans at least one binary
 // level, so a leaf reference sits at most kBvhMaxDepth levels below the root and an interior
-// node at most kBvhMaxDepth - 1. A visit defers at most three of its four children, so while a
-// node of depth d is visited at most 3 (d + 1) <= 3 kBvhMaxDepth references wait: the stack
-// below never overflows (the collapse refuses a deeper tree).
-constexpr uint32_t kBvh4StackSize = 3 * kBvhMaxDepth;
+// node at most kBvhMaxDepth - 1. A visit defers at most W - 1 of its W children, so while a
+// node of depth d is visited at most (W - 1) (d + 1) <= (W - 1) kBvhMaxDepth references wait:
+// the stack below never overflows (the collapse refuses a deeper tree).
+template <uint32_t W>
+constexpr uint32_t kBvhWideStackSize = (W - 1) * kBvhMaxDepth;
+constexpr uint32_t kBvh4StackSize = kBvhWideStackSize<4>;
 
 // A float ray prepared for the SSE box test: origin and BvhRay's safe inverse direction in all
 // four lanes, and for each axis which plane the ray meets first (the low one when the inverse
@@ -81,6 +99,7 @@ constexpr uint32_t kBvh4StackSize = 3 * kBvhMaxDepth;
 // bounds are finite, so no NaN arises and the two ways give the same floats (up to the sign
 // of a zero, which no comparison below sees).
 struct Bvh4Ray {
+  using Node = Bvh4Node;
   __m128 origin[3];
   __m128 inv_dir[3];
   uint32_t near_plane[3];  // 2a or 2a + 1
@@ -132,13 +151,203 @@ struct Bvh4Ray {
   }
 };
 
+// The traversal of a W-wide tree, for WideRay = Bvh4Ray (SSE) or Bvh8Ray (AVX2). As BvhAccelT
+// (bvh.h): a primitive test accepts t < limit, t_max at first, then the float after the best t,
+// so an equal t is seen and the lower primitive id kept; children near first; a deferred child
+// whose entry is beyond the best hit is dropped.
+template <typename WideRay, uint32_t Features, typename P>
+inline Hit<float> wide_closest(const SceneView& scene, const typename WideRay::Node* nodes,
+                               const uint32_t* prims, const Ray<float>& ray, float t_max) {
+  constexpr uint32_t W = WideRay::Node::kWidth;
+  const WideRay box_ray(ray);
+  Hit<float> hit{t_max, kNoPrimitive};
+  float limit = t_max;
+  uint32_t stack_ref[kBvhWideStackSize<W>];
+  float stack_entry[kBvhWideStackSize<W>];
+  uint32_t sp = 0;
+  uint32_t ref = 0;  // the root, interior
+  alignas(32) float entries[W];
+  for (;;) {
+    if (bvh4_is_leaf(ref)) {
+      const uint32_t first = bvh4_leaf_first(ref), end = first + bvh4_leaf_count(ref);
+      for (uint32_t k = first; k < end; ++k) {
+        const uint32_t prim = prims[k];
+        float t;
+        if (BvhAccelT<Features>::template test_primitive<P>(scene, ray, prim, limit, &t) &&
+            (t < hit.t || (t == hit.t && prim < hit.prim))) {
+          hit = {t, prim};
+          limit = bvh_next_up(t);
+        }
+      }
+    } else {
+      const typename WideRay::Node& n = nodes[ref];
+      uint32_t mask = box_ray.hits(n, hit.t, entries);
+      if (mask != 0) {
+        const uint32_t a = uint32_t(__builtin_ctz(mask));
+        mask &= mask - 1;
+        if (mask == 0) {  // one child hit: go on with it
+          ref = n.child[a];
+          continue;
+        }
+        const uint32_t b = uint32_t(__builtin_ctz(mask));
+        mask &= mask - 1;
+        if (mask == 0) {  // two: the nearer now, the other deferred
+          const bool a_first = entries[a] <= entries[b];
+          const uint32_t near = a_first ? a : b, far = a_first ? b : a;
+          stack_ref[sp] = n.child[far];
+          stack_entry[sp] = entries[far];
+          ++sp;
+          ref = n.child[near];
+          continue;
+        }
+        // More: sorted by entry, the farthest pushed first so the nearest pops next.
+        uint32_t order[W] = {a, b};
+        uint32_t count = 2;
+        while (mask != 0) {
+          order[count++] = uint32_t(__builtin_ctz(mask));
+          mask &= mask - 1;
+        }
+        for (uint32_t i = 1; i < count; ++i) {
+          const uint32_t k = order[i];
+          uint32_t j = i;
+          for (; j > 0 && entries[order[j - 1]] > entries[k]; --j) order[j] = order[j - 1];
+          order[j] = k;
+        }
+        for (uint32_t i = count - 1; i > 0; --i) {
+          stack_ref[sp] = n.child[order[i]];
+          stack_entry[sp] = entries[order[i]];
+          ++sp;
+        }
+        ref = n.child[order[0]];
+        continue;
+      }
+    }
+    // Next deferred reference whose entry is still not beyond the best hit.
+    bool found = false;
+    while (sp > 0) {
+      --sp;
+      if (stack_entry[sp] <= hit.t) {
+        ref = stack_ref[sp];
+        found = true;
+        break;
+      }
+    }
+    if (!found) break;
+  }
+  return hit;
+}
+
+// Any hit before t_max: stops at the first. The nearest hit child next, the others deferred.
+template <typename WideRay, uint32_t Features, typename P>
+inline bool wide_occluded(const SceneView& scene, const typename WideRay::Node* nodes,
+                          const uint32_t* prims, const Ray<float>& ray, float t_max) {
+  constexpr uint32_t W = WideRay::Node::kWidth;
+  const WideRay box_ray(ray);
+  uint32_t stack[kBvhWideStackSize<W>];
+  uint32_t sp = 0;
+  uint32_t ref = 0;
+  alignas(32) float entries[W];
+  for (;;) {
+    if (bvh4_is_leaf(ref)) {
+      const uint32_t first = bvh4_leaf_first(ref), end = first + bvh4_leaf_count(ref);
+      for (uint32_t k = first; k < end; ++k) {
+        float t;
+        if (BvhAccelT<Features>::template test_primitive<P>(scene, ray, prims[k], t_max, &t))
+          return true;
+      }
+    } else {
+      const typename WideRay::Node& n = nodes[ref];
+      const uint32_t mask = box_ray.hits(n, t_max, entries);
+      if (mask != 0) {
+        uint32_t near = uint32_t(__builtin_ctz(mask));
+        for (uint32_t rest = mask & (mask - 1); rest != 0; rest &= rest - 1) {
+          const uint32_t k = uint32_t(__builtin_ctz(rest));
+          if (entries[k] < entries[near]) {
+            stack[sp++] = n.child[near];
+            near = k;
+          } else {
+            stack[sp++] = n.child[k];
+          }
+        }
+        ref = n.child[near];
+        continue;
+      }
+    }
+    if (sp == 0) break;
+    ref = stack[--sp];
+  }
+  return false;
+}
+
+// AVX2 from here to the pop: only what is defined here is compiled for it. The tracer's own
+// functions (defined above, in other headers) stay SSE2 wherever they are not inlined here.
+#pragma GCC push_options
+#pragma GCC target("avx2")
+
+// Bvh4Ray's test with eight lanes: the same operations, lane by lane (VMAXPS/VMINPS are
+// MAXPS/MINPS's a > b ? a : b and a < b ? a : b; the ordered quiet comparisons are CMPPS's).
+struct Bvh8Ray {
+  using Node = Bvh8Node;
+  __m256 origin[3];
+  __m256 inv_dir[3];
+  uint32_t near_plane[3];
+  uint32_t far_plane[3];
+
+  explicit Bvh8Ray(const Ray<float>& ray) {
+    const BvhRay<float> r(ray);
+    const float o[3] = {r.origin.x, r.origin.y, r.origin.z};
+    const float inv[3] = {r.inv_dir.x, r.inv_dir.y, r.inv_dir.z};
+    for (uint32_t a = 0; a < 3; ++a) {
+      origin[a] = _mm256_set1_ps(o[a]);
+      inv_dir[a] = _mm256_set1_ps(inv[a]);
+      near_plane[a] = 2 * a + (inv[a] < 0.0f ? 1 : 0);
+      far_plane[a] = 2 * a + (inv[a] < 0.0f ? 0 : 1);
+    }
+  }
+
+  uint32_t hits(const Bvh8Node& n, float t_limit, float* entries) const {
+    const auto slab = [&](uint32_t plane, uint32_t a) {
+      return _mm256_mul_ps(_mm256_sub_ps(_mm256_load_ps(n.bounds[plane]), origin[a]), inv_dir[a]);
+    };
+    const __m256 tn_x = slab(near_plane[0], 0), tf_x = slab(far_plane[0], 0);
+    const __m256 tn_y = slab(near_plane[1], 1), tf_y = slab(far_plane[1], 1);
+    const __m256 tn_z = slab(near_plane[2], 2), tf_z = slab(far_plane[2], 2);
+    __m256 tn = _mm256_max_ps(tn_z, _mm256_max_ps(tn_y, tn_x));
+    __m256 tf = _mm256_min_ps(tf_z, _mm256_min_ps(tf_y, tf_x));
+    const __m256 abs_mask = _mm256_castsi256_ps(_mm256_set1_epi32(0x7fffffff));
+    const __m256 atn = _mm256_and_ps(tn, abs_mask), atf = _mm256_and_ps(tf, abs_mask);
+    const __m256 m = _mm256_mul_ps(_mm256_set1_ps(kBvhMargin), _mm256_max_ps(atf, atn));
+    tn = _mm256_sub_ps(tn, m);
+    tf = _mm256_add_ps(tf, m);
+    const __m256 reject =
+        _mm256_or_ps(_mm256_or_ps(_mm256_cmp_ps(tn, tf, _CMP_GT_OQ),
+                                  _mm256_cmp_ps(tf, _mm256_setzero_ps(), _CMP_LT_OQ)),
+                     _mm256_cmp_ps(tn, _mm256_set1_ps(t_limit), _CMP_GT_OQ));
+    _mm256_store_ps(entries, tn);
+    return ~uint32_t(_mm256_movemask_ps(reject)) & n.mask;
+  }
+};
+
+// The 8-wide traversals, everything they call inlined into them (flatten) so the box tests
+// are AVX2; called, not inlined, from the SSE2 tracer.
+template <uint32_t Features, typename P>
+__attribute__((flatten, noinline)) Hit<float> closest8(const SceneView& scene, const Bvh4View& bvh,
+                                                       const Ray<float>& ray, float t_max) {
+  return wide_closest<Bvh8Ray, Features, P>(scene, bvh.nodes8, bvh.prims, ray, t_max);
+}
+template <uint32_t Features, typename P>
+__attribute__((flatten, noinline)) bool occluded8(const SceneView& scene, const Bvh4View& bvh,
+                                                  const Ray<float>& ray, float t_max) {
+  return wide_occluded<Bvh8Ray, Features, P>(scene, bvh.nodes8, bvh.prims, ray, t_max);
+}
+
+#pragma GCC pop_options
+
 // Features: as BvhAccelT's (bvh.h): without triangles the triangle test is not compiled in.
 // Falls back to brute force while no tree is attached (SceneView::host_accel null, or an empty
 // tree), as BvhAccel does without nodes.
 template <uint32_t Features = kAllFeatures>
 struct Bvh4AccelT {
-  using Primitives = BvhAccelT<Features>;  // test_primitive: BruteForce's tests and rules
-
   static const Bvh4View* tree(const SceneView& scene) {
     const Bvh4View* v = static_cast<const Bvh4View*>(scene.host_accel);
     return v && v->node_count > 0 ? v : nullptr;
@@ -146,131 +355,20 @@ struct Bvh4AccelT {
 
   template <typename P>
   static Hit<float> closest(const SceneView& scene, const Ray<float>& ray, float t_max) {
-    static_assert(std::is_same_v<typename P::Real, float>, "the 4-wide BVH traces float rays");
+    static_assert(std::is_same_v<typename P::Real, float>, "the wide BVHs trace float rays");
     const Bvh4View* bvh = tree(scene);
     if (!bvh) return BruteForce::closest<P>(scene, ray, t_max);
-    const Bvh4Ray box_ray(ray);
-    Hit<float> hit{t_max, kNoPrimitive};
-    // As BvhAccelT: a primitive test accepts t < limit, t_max at first, then the float after
-    // the best t, so an equal t is seen and the lower primitive id kept.
-    float limit = t_max;
-    uint32_t stack_ref[kBvh4StackSize];
-    float stack_entry[kBvh4StackSize];
-    uint32_t sp = 0;
-    uint32_t ref = 0;  // the root, interior
-    alignas(16) float entries[4];
-    for (;;) {
-      if (bvh4_is_leaf(ref)) {
-        const uint32_t first = bvh4_leaf_first(ref), end = first + bvh4_leaf_count(ref);
-        for (uint32_t k = first; k < end; ++k) {
-          const uint32_t prim = bvh->prims[k];
-          float t;
-          if (Primitives::template test_primitive<P>(scene, ray, prim, limit, &t) &&
-              (t < hit.t || (t == hit.t && prim < hit.prim))) {
-            hit = {t, prim};
-            limit = bvh_next_up(t);
-          }
-        }
-      } else {
-        const Bvh4Node& n = bvh->nodes[ref];
-        uint32_t mask = box_ray.hits(n, hit.t, entries);
-        if (mask != 0) {
-          const uint32_t a = uint32_t(__builtin_ctz(mask));
-          mask &= mask - 1;
-          if (mask == 0) {  // one child hit: go on with it
-            ref = n.child[a];
-            continue;
-          }
-          const uint32_t b = uint32_t(__builtin_ctz(mask));
-          mask &= mask - 1;
-          if (mask == 0) {  // two: the nearer now, the other deferred
-            const bool a_first = entries[a] <= entries[b];
-            const uint32_t near = a_first ? a : b, far = a_first ? b : a;
-            stack_ref[sp] = n.child[far];
-            stack_entry[sp] = entries[far];
-            ++sp;
-            ref = n.child[near];
-            continue;
-          }
-          // Three or four: sorted by entry, the farthest pushed first so the nearest pops next.
-          uint32_t order[4] = {a, b, 0, 0};
-          uint32_t count = 2;
-          while (mask != 0) {
-            order[count++] = uint32_t(__builtin_ctz(mask));
-            mask &= mask - 1;
-          }
-          for (uint32_t i = 1; i < count; ++i) {
-            const uint32_t k = order[i];
-            uint32_t j = i;
-            for (; j > 0 && entries[order[j - 1]] > entries[k]; --j) order[j] = order[j - 1];
-            order[j] = k;
-          }
-          for (uint32_t i = count - 1; i > 0; --i) {
-            stack_ref[sp] = n.child[order[i]];
-            stack_entry[sp] = entries[order[i]];
-            ++sp;
-          }
-          ref = n.child[order[0]];
-          continue;
-        }
-      }
-      // Next deferred reference whose entry is still not beyond the best hit.
-      bool found = false;
-      while (sp > 0) {
-        --sp;
-        if (stack_entry[sp] <= hit.t) {
-          ref = stack_ref[sp];
-          found = true;
-          break;
-        }
-      }
-      if (!found) break;
-    }
-    return hit;
+    if (bvh->nodes8) return closest8<Features, P>(scene, *bvh, ray, t_max);
+    return wide_closest<Bvh4Ray, Features, P>(scene, bvh->nodes, bvh->prims, ray, t_max);
   }
 
-  // Any hit before t_max: stops at the first.
   template <typename P>
   static bool occluded(const SceneView& scene, const Ray<float>& ray, float t_max) {
-    static_assert(std::is_same_v<typename P::Real, float>, "the 4-wide BVH traces float rays");
+    static_assert(std::is_same_v<typename P::Real, float>, "the wide BVHs trace float rays");
     const Bvh4View* bvh = tree(scene);
     if (!bvh) return BruteForce::occluded<P>(scene, ray, t_max);
-    const Bvh4Ray box_ray(ray);
-    uint32_t stack[kBvh4StackSize];
-    uint32_t sp = 0;
-    uint32_t ref = 0;
-    alignas(16) float entries[4];
-    for (;;) {
-      if (bvh4_is_leaf(ref)) {
-        const uint32_t first = bvh4_leaf_first(ref), end = first + bvh4_leaf_count(ref);
-        for (uint32_t k = first; k < end; ++k) {
-          float t;
-          if (Primitives::template test_primitive<P>(scene, ray, bvh->prims[k], t_max, &t))
-            return true;
-        }
-      } else {
-        const Bvh4Node& n = bvh->nodes[ref];
-        uint32_t mask = box_ray.hits(n, t_max, entries);
-        if (mask != 0) {
-          // The nearest hit child next, the others deferred in slot order.
-          uint32_t near = uint32_t(__builtin_ctz(mask));
-          for (uint32_t rest = mask & (mask - 1); rest != 0; rest &= rest - 1) {
-            const uint32_t k = uint32_t(__builtin_ctz(rest));
-            if (entries[k] < entries[near]) {
-              stack[sp++] = n.child[near];
-              near = k;
-            } else {
-              stack[sp++] = n.child[k];
-            }
-          }
-          ref = n.child[near];
-          continue;
-        }
-      }
-      if (sp == 0) break;
-      ref = stack[--sp];
-    }
-    return false;
+    if (bvh->nodes8) return occluded8<Features, P>(scene, *bvh, ray, t_max);
+    return wide_occluded<Bvh4Ray, Features, P>(scene, bvh->nodes, bvh->prims, ray, t_max);
   }
 };
 

@@ -14,13 +14,16 @@ double half_area(const BvhNode& n) {
   return dx * dy + dy * dz + dz * dx;
 }
 
+template <uint32_t W>
 class Collapser {
  public:
-  Collapser(const Bvh& binary, Bvh4& out) : in_(binary), out_(out) {}
+  using Node = BvhWideNode<W>;
+  Collapser(const Bvh& binary, std::vector<Node>& out) : in_(binary), out_(out) {}
+  uint32_t depth = 0, leaf_count = 0;
 
-  // The 4-wide node for binary node `b`'s subtree (b at 4-wide depth `depth`); returns its index.
-  uint32_t collapse(uint32_t b, uint32_t depth) {
-    uint32_t slots[4];
+  // The W-wide node for binary node `b`'s subtree (at wide depth `level`); returns its index.
+  uint32_t collapse(uint32_t b, uint32_t level) {
+    uint32_t slots[W];
     uint32_t count = 0;
     const BvhNode& root = in_.nodes[b];
     if (root.count > 0) {
@@ -29,7 +32,7 @@ class Collapser {
       slots[count++] = root.first;
       slots[count++] = root.first + 1;
     }
-    while (count < 4) {
+    while (count < W) {
       int widest = -1;
       double area = -1;
       for (uint32_t k = 0; k < count; ++k) {
@@ -47,11 +50,11 @@ class Collapser {
       slots[widest + 1] = first + 1;
       ++count;
     }
-    const uint32_t index = uint32_t(out_.nodes.size());
-    out_.nodes.emplace_back();
-    Bvh4Node node;
+    const uint32_t index = uint32_t(out_.size());
+    out_.emplace_back();
+    Node node;
     const float inf = std::numeric_limits<float>::infinity();
-    for (uint32_t k = 0; k < 4; ++k) {
+    for (uint32_t k = 0; k < W; ++k) {
       for (uint32_t a = 0; a < 3; ++a) {
         node.bounds[2 * a][k] = inf;
         node.bounds[2 * a + 1][k] = -inf;
@@ -74,24 +77,28 @@ class Collapser {
                                       " primitives from " + std::to_string(c.first) +
                                       " does not fit a 4-wide child reference");
         node.child[k] = bvh4_leaf_ref(c.first, c.count);
-        ++out_.leaf_count;
-        if (depth + 1 > out_.depth) out_.depth = depth + 1;
+        ++leaf_count;
+        if (level + 1 > depth) depth = level + 1;
       } else {
-        node.child[k] = collapse(slots[k], depth + 1);
+        node.child[k] = collapse(slots[k], level + 1);
       }
     }
-    out_.nodes[index] = node;
+    out_[index] = node;
     return index;
   }
 
  private:
   const Bvh& in_;
-  Bvh4& out_;
+  std::vector<Node>& out_;
 };
 
 }  // namespace
 
-Bvh4 collapse_bvh4(const Bvh& binary) {
+bool cpu_has_avx2() {
+  return __builtin_cpu_supports("avx2");
+}
+
+Bvh4 collapse_bvh4(const Bvh& binary, bool eight) {
   const auto start = std::chrono::steady_clock::now();
   if (binary.depth > kBvhMaxDepth)
     throw std::invalid_argument("collapse_bvh4: a binary tree " + std::to_string(binary.depth) +
@@ -102,17 +109,27 @@ Bvh4 collapse_bvh4(const Bvh& binary) {
   out.prims = binary.prims;
   if (!binary.nodes.empty()) {
     out.nodes.reserve(binary.nodes.size() / 2 + 1);
-    Collapser(binary, out).collapse(0, 0);
+    Collapser<4> four(binary, out.nodes);
+    four.collapse(0, 0);
     out.nodes.shrink_to_fit();
+    out.depth = four.depth;
+    out.leaf_count = four.leaf_count;
+    if (eight) {
+      out.nodes8.reserve(binary.nodes.size() / 2 + 1);
+      Collapser<8> wide(binary, out.nodes8);
+      wide.collapse(0, 0);
+      out.nodes8.shrink_to_fit();
+      out.depth8 = wide.depth;
+    }
   }
   out.collapse_ms =
       std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count();
   return out;
 }
 
-Bvh4 build_bvh4(const Scene& scene) {
+Bvh4 build_bvh4(const Scene& scene, bool eight) {
   const Bvh binary = build_bvh(scene);
-  Bvh4 out = collapse_bvh4(binary);
+  Bvh4 out = collapse_bvh4(binary, eight);
   out.build_ms = binary.build_ms + out.collapse_ms;
   return out;
 }

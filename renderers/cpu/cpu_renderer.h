@@ -11,6 +11,7 @@
 #include <atomic>
 #include <chrono>
 #include <iterator>
+#include <stdexcept>
 #include <string>
 #include <type_traits>
 
@@ -91,25 +92,35 @@ struct AccelStructure<BvhAccel> {
   }
 };
 
-// Bvh4Accel: the binned-SAH BVH collapsed to 4-wide nodes (renderers/cpu/bvh4.h), found
-// through the view's host_accel, which points at `tree`.
+// Bvh4Accel: the binned-SAH BVH collapsed to wide nodes (renderers/cpu/bvh4.h), found through
+// the view's host_accel, which points at `tree`. `width` 4: the 4-wide tree, SSE; 8: the 8-wide
+// one, AVX2 (build() throws std::runtime_error on a CPU without it); 0: 8 where the CPU has
+// AVX2, else 4.
 template <>
 struct AccelStructure<Bvh4Accel> {
+  uint32_t width = 0;
   Bvh4 bvh4;
   Bvh4View tree;
 
   void build(const Scene& scene, SceneView& view) {
     NvtxRange range("bvh4 build");
-    bvh4 = build_bvh4(scene);
+    const bool avx2 = cpu_has_avx2();
+    if (width == 8 && !avx2)
+      throw std::runtime_error("the 8-wide BVH needs AVX2, which this CPU lacks");
+    const bool eight = width == 8 || (width == 0 && avx2);
+    bvh4 = build_bvh4(scene, eight);
     tree = bvh4.view();
     view.host_accel = &tree;
   }
+  bool eight() const { return tree.nodes8 != nullptr; }
   PrepareStats stats() const {
     PrepareStats s;
-    s.accel = "sah-cpu-4wide";
+    s.accel = eight() ? "sah-cpu-8wide-avx2" : "sah-cpu-4wide-sse";
     s.accel_build_ms = bvh4.build_ms;
-    s.accel_nodes = bvh4.nodes.size();
-    s.accel_bytes = bvh4.nodes.size() * sizeof(Bvh4Node) + bvh4.prims.size() * sizeof(uint32_t);
+    s.accel_nodes = eight() ? bvh4.nodes8.size() : bvh4.nodes.size();
+    s.accel_bytes =
+        (eight() ? bvh4.nodes8.size() * sizeof(Bvh8Node) : bvh4.nodes.size() * sizeof(Bvh4Node)) +
+        bvh4.prims.size() * sizeof(uint32_t);
     return s;
   }
 };
@@ -146,6 +157,7 @@ class CpuRenderer final : public Renderer {
     return stats.accel.empty() ? 0 : stats.accel_build_ms;
   }
   const AccelStructure<Accel>& accel() const { return accel_; }
+  AccelStructure<Accel>& accel() { return accel_; }  // its options, before prepare()
   const Bvh& bvh() const requires std::is_same_v<Accel, BvhAccel> { return accel_.bvh; }
   PrepareStats prepare_stats() const override {
     PrepareStats stats = accel_.stats();

@@ -1,7 +1,8 @@
 // cpu-bvh against cpu-omp (the same tracer over brute force), and the BVH reference against a
-// brute-force fp64 render: the BVH must not change the image. cpu-bvh runs the 4-wide BVH
-// (renderers/cpu/bvh4.h) by default and the binary one with RAYLAB_CPU_BVH=bvh2; both must give
-// cpu-omp's image bit for bit, with the tracer compiled for the scene's feature set.
+// brute-force fp64 render: the BVH must not change the image. cpu-bvh runs a wide BVH
+// (renderers/cpu/bvh4.h: 8-wide AVX2 where the CPU has it, else 4-wide SSE; RAYLAB_CPU_BVH
+// picks bvh8, bvh4 or the binary bvh2); each must give cpu-omp's image bit for bit, with the
+// tracer compiled for the scene's feature set.
 #include <gtest/gtest.h>
 #include <stdlib.h>
 
@@ -9,6 +10,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <string>
+#include <vector>
 
 #include "renderers/cpu/cpu_renderer.h"
 #include "renderers/scene/generator.h"
@@ -48,7 +50,9 @@ class TreeChoice {
 // walk is the same recursion), so within images_agree too.
 void expect_same_as_omp(const std::string& label, const Scene& scene, const RenderSettings& s) {
   const Image omp = render_with("cpu-omp", scene, s);
-  for (const char* tree : {"bvh4", "bvh2"}) {
+  std::vector<const char*> trees = {"bvh4", "bvh2"};
+  if (cpu_has_avx2()) trees.push_back("bvh8");
+  for (const char* tree : trees) {
     const TreeChoice choice(tree);
     const Image bvh = render_with("cpu-bvh", scene, s);
     ASSERT_EQ(omp.pixels.size(), bvh.pixels.size());
@@ -128,10 +132,18 @@ TEST(CpuBvh, FeatureSetIsTheSmallestThatCovers) {
 TEST(CpuBvh, PrepareNamesTheTreeAndTheKernel) {
   const Scene bench = generate_paper_scene(200, 1);
   const PrepareStats wide = prepared("bvh4", bench);
-  EXPECT_EQ(wide.accel, "sah-cpu-4wide");
+  EXPECT_EQ(wide.accel, "sah-cpu-4wide-sse");
   EXPECT_EQ(wide.kernel,
             "render_pixel<" + describe_features(kCpuSpheresMirrors) + ">, recursive walk");
   EXPECT_GT(wide.accel_nodes, 0u);
+  const PrepareStats chosen = prepared("auto", bench);
+  EXPECT_EQ(chosen.accel, cpu_has_avx2() ? "sah-cpu-8wide-avx2" : "sah-cpu-4wide-sse");
+  if (cpu_has_avx2()) {
+    const PrepareStats eight = prepared("bvh8", bench);
+    EXPECT_EQ(eight.accel, "sah-cpu-8wide-avx2");
+    EXPECT_LT(eight.accel_nodes, wide.accel_nodes);
+    EXPECT_EQ(eight.kernel, wide.kernel);
+  }
   const PrepareStats binary = prepared("bvh2", bench);
   EXPECT_EQ(binary.accel, "sah-cpu");
   EXPECT_EQ(binary.kernel, wide.kernel);

@@ -30,18 +30,32 @@ SceneView view_with(const Scene& scene, const Bvh4View& tree) {
   return view;
 }
 
-// Every binary leaf once, as one child reference of the 4-wide tree; every 4-wide child box is a
-// binary node's box and inside its parent's; 1..4 children a node; every node reachable once;
-// depth within the stack's bound.
+// Every binary leaf once, as one child reference of the wide tree; every child box inside its
+// parent's; 1..W children a node; every node reachable once; depth within the stack's bound.
+template <typename Node>
+void check_wide(const Scene& scene, const Bvh& binary, const std::vector<Node>& nodes,
+                const std::vector<uint32_t>& prims, uint32_t depth, uint32_t leaf_count);
+
 void check_invariants(const Scene& scene, const Bvh& binary, const Bvh4& tree) {
+  check_wide(scene, binary, tree.nodes, tree.prims, tree.depth, tree.leaf_count);
+  if (!tree.nodes8.empty()) {
+    SCOPED_TRACE("8-wide");
+    check_wide(scene, binary, tree.nodes8, tree.prims, tree.depth8, binary.leaf_count);
+  }
+}
+
+template <typename Node>
+void check_wide(const Scene& scene, const Bvh& binary, const std::vector<Node>& nodes,
+                const std::vector<uint32_t>& prims, uint32_t depth, uint32_t leaf_count) {
+  constexpr uint32_t W = Node::kWidth;
   const uint32_t count = uint32_t(scene.spheres.size() + scene.triangles.size());
-  ASSERT_EQ(tree.prims, binary.prims);
+  ASSERT_EQ(prims, binary.prims);
   if (count == 0) {
-    EXPECT_TRUE(tree.nodes.empty());
+    EXPECT_TRUE(nodes.empty());
     return;
   }
-  ASSERT_FALSE(tree.nodes.empty());
-  std::vector<uint32_t> seen(count, 0), visits(tree.nodes.size(), 0);
+  ASSERT_FALSE(nodes.empty());
+  std::vector<uint32_t> seen(count, 0), visits(nodes.size(), 0);
   struct Item {
     uint32_t node, depth;
   };
@@ -50,14 +64,14 @@ void check_invariants(const Scene& scene, const Bvh& binary, const Bvh4& tree) {
   while (!stack.empty()) {
     const Item it = stack.back();
     stack.pop_back();
-    ASSERT_LT(it.node, tree.nodes.size());
+    ASSERT_LT(it.node, nodes.size());
     ++visits[it.node];
-    const Bvh4Node& n = tree.nodes[it.node];
+    const Node& n = nodes[it.node];
     ASSERT_NE(n.mask, 0u) << "node " << it.node;
-    ASSERT_EQ(n.mask & ~0xfu, 0u);
+    ASSERT_EQ(n.mask & ~((1u << W) - 1), 0u);
     // Slots in use come first.
     EXPECT_EQ(n.mask & (n.mask + 1), 0u) << "node " << it.node;
-    for (uint32_t k = 0; k < 4; ++k) {
+    for (uint32_t k = 0; k < W; ++k) {
       if (!(n.mask & (1u << k))) continue;
       const Vec3f lo{n.bounds[0][k], n.bounds[2][k], n.bounds[4][k]};
       const Vec3f hi{n.bounds[1][k], n.bounds[3][k], n.bounds[5][k]};
@@ -65,9 +79,9 @@ void check_invariants(const Scene& scene, const Bvh& binary, const Bvh4& tree) {
       EXPECT_TRUE(testing::box_inside(lo, hi, binary.nodes[0].lo, binary.nodes[0].hi));
       const uint32_t ref = n.child[k];
       if (!bvh4_is_leaf(ref)) {
-        ASSERT_LT(ref, tree.nodes.size());
-        const Bvh4Node& c = tree.nodes[ref];
-        for (uint32_t j = 0; j < 4; ++j) {
+        ASSERT_LT(ref, nodes.size());
+        const Node& c = nodes[ref];
+        for (uint32_t j = 0; j < W; ++j) {
           if (!(c.mask & (1u << j))) continue;
           EXPECT_TRUE(testing::box_inside({c.bounds[0][j], c.bounds[2][j], c.bounds[4][j]},
                                           {c.bounds[1][j], c.bounds[3][j], c.bounds[5][j]}, lo, hi))
@@ -81,9 +95,9 @@ void check_invariants(const Scene& scene, const Bvh& binary, const Bvh4& tree) {
       const uint32_t first = bvh4_leaf_first(ref), c = bvh4_leaf_count(ref);
       ASSERT_GE(c, 1u);
       ASSERT_LE(c, 4u);
-      ASSERT_LE(uint64_t(first) + c, tree.prims.size());
+      ASSERT_LE(uint64_t(first) + c, prims.size());
       for (uint32_t i = first; i < first + c; ++i) {
-        const uint32_t prim = tree.prims[i];
+        const uint32_t prim = prims[i];
         ASSERT_LT(prim, count);
         ++seen[prim];
         Vec3f plo, phi;
@@ -95,27 +109,42 @@ void check_invariants(const Scene& scene, const Bvh& binary, const Bvh4& tree) {
   for (uint32_t p = 0; p < count; ++p) ASSERT_EQ(seen[p], 1u) << "primitive " << p;
   for (size_t i = 0; i < visits.size(); ++i) ASSERT_EQ(visits[i], 1u) << "node " << i;
   EXPECT_EQ(leaves, binary.leaf_count);
-  EXPECT_EQ(leaves, tree.leaf_count);
-  EXPECT_EQ(max_depth, tree.depth);
-  EXPECT_LE(tree.depth, binary.depth + 1);  // a leaf root is the 4-wide root's only child
-  EXPECT_LE(tree.depth, kBvhMaxDepth);
-  // One 4-wide node per binary interior node at most (a leaf root still takes one).
-  EXPECT_LE(tree.nodes.size(), std::max<size_t>(1, (binary.nodes.size() - 1) / 2));
+  EXPECT_EQ(leaves, leaf_count);
+  EXPECT_EQ(max_depth, depth);
+  EXPECT_LE(depth, binary.depth + 1);  // a leaf root is the wide root's only child
+  EXPECT_LE(depth, kBvhMaxDepth);
+  // One wide node per binary interior node at most (a leaf root still takes one).
+  EXPECT_LE(nodes.size(), std::max<size_t>(1, (binary.nodes.size() - 1) / 2));
 }
 
+// The widths this CPU runs: 4 always, 8 where it has AVX2 (otherwise the 8-wide tests say so).
+std::vector<bool> widths() {
+  if (cpu_has_avx2()) return {false, true};
+  std::printf("[ bvh4     ] no AVX2 on this CPU: the 8-wide traversal is not tested\n");
+  return {false};
+}
+
+// The 4-wide tree, and the 8-wide one where it runs, each against BruteForce.
 template <typename P>
 void compare(const Scene& scene, uint32_t rays, uint32_t seed, Counts<P>* counts) {
   const Bvh binary = build_bvh(scene);
-  const Bvh4 tree = collapse_bvh4(binary);
-  check_invariants(scene, binary, tree);
-  const Bvh4View v = tree.view();
-  testing::compare_accel_on_view<P, Bvh4Accel>(scene, view_with(scene, v), rays, seed, counts);
+  for (const bool eight : widths()) {
+    SCOPED_TRACE(eight ? "8-wide" : "4-wide");
+    const Bvh4 tree = collapse_bvh4(binary, eight);
+    check_invariants(scene, binary, tree);
+    Bvh4View v = tree.view();
+    ASSERT_EQ(v.nodes8 != nullptr, eight);
+    testing::compare_accel_on_view<P, Bvh4Accel>(scene, view_with(scene, v), rays, seed, counts);
+  }
 }
 
-// The SSE test of four boxes computes bvh.h's scalar test lane by lane: the same answer and the
-// same entry t, on random boxes and rays, with zero direction components, boxes behind, around
-// and far from the origin, flat boxes, and limits that cut them.
-TEST(Bvh4Ray, BoxTestIsTheScalarTestLaneByLane) {
+// The SSE test of four boxes (and the AVX2 test of eight) computes bvh.h's scalar test lane by
+// lane: the same answer and the same entry t, on random boxes and rays, with zero direction
+// components, boxes behind, around and far from the origin, flat boxes, and limits that cut them.
+template <typename WideRay>
+void expect_lanes_are_the_scalar_test() {
+  using Node = typename WideRay::Node;
+  constexpr uint32_t W = Node::kWidth;
   std::mt19937 rng(11);
   std::uniform_real_distribution<float> u(-1, 1), size(0, 3);
   std::uniform_int_distribution<int> pick(0, 9);
@@ -131,9 +160,9 @@ TEST(Bvh4Ray, BoxTestIsTheScalarTestLaneByLane) {
     if (pick(rng) == 0) d.z = 0;
     if (d.x == 0 && d.y == 0 && d.z == 0) d.z = -1;
     ray.dir = normalize(d);
-    Bvh4Node node;
-    BvhNode boxes[4];
-    for (uint32_t k = 0; k < 4; ++k) {
+    Node node;
+    BvhNode boxes[W];
+    for (uint32_t k = 0; k < W; ++k) {
       Vec3f lo{u(rng) * scale, u(rng) * scale, u(rng) * scale};
       Vec3f ext{size(rng) * scale * 0.3f, size(rng) * scale * 0.3f, size(rng) * scale * 0.3f};
       if (pick(rng) == 0) ext.y = 0;                     // flat
@@ -153,13 +182,13 @@ TEST(Bvh4Ray, BoxTestIsTheScalarTestLaneByLane) {
       node.bounds[5][k] = boxes[k].hi.z;
       node.child[k] = k;
     }
-    node.mask = 0xf;
+    node.mask = (1u << W) - 1;
     const float limit = pick(rng) == 0 ? 3.0e38f : std::abs(u(rng)) * scale * 2;
     const BvhRay<float> scalar(ray);
-    const Bvh4Ray wide(ray);
-    alignas(16) float entries[4];
+    const WideRay wide(ray);
+    alignas(32) float entries[W];
     const uint32_t mask = wide.hits(node, limit, entries);
-    for (uint32_t k = 0; k < 4; ++k) {
+    for (uint32_t k = 0; k < W; ++k) {
       float entry = std::numeric_limits<float>::quiet_NaN();
       const bool want = scalar.hits(boxes[k], limit, &entry);
       ASSERT_EQ(bool(mask & (1u << k)), want) << "trial " << trial << " box " << k;
@@ -173,6 +202,15 @@ TEST(Bvh4Ray, BoxTestIsTheScalarTestLaneByLane) {
   }
   EXPECT_GT(accepted, 10000u);
   EXPECT_GT(rejected, 10000u);
+}
+
+TEST(Bvh4Ray, BoxTestIsTheScalarTestLaneByLane) {
+  expect_lanes_are_the_scalar_test<Bvh4Ray>();
+}
+
+TEST(Bvh8Ray, BoxTestIsTheScalarTestLaneByLane) {
+  if (!cpu_has_avx2()) GTEST_SKIP() << "no AVX2 on this CPU";
+  expect_lanes_are_the_scalar_test<Bvh8Ray>();
 }
 
 TEST(Bvh4Ray, UnusedSlotsAndNaNs) {
@@ -203,16 +241,38 @@ TEST(Bvh4Ray, UnusedSlotsAndNaNs) {
   EXPECT_EQ(wide.hits(node, 10, entries), 0xcu);
 }
 
+// The 8-wide tree on a small scene whose root is full, many rays: its AVX2 traversal against
+// BruteForce (the box test's lanes are the 4-wide test's operations, see bvh4.h; the random
+// and hard-ray tests below run both widths).
+TEST(Bvh8, SmallSceneManyRays) {
+  if (!cpu_has_avx2()) GTEST_SKIP() << "no AVX2 on this CPU";
+  Scene scene;
+  scene.add_material(Material{});
+  std::mt19937 rng(3);
+  std::uniform_real_distribution<float> u(-1, 1);
+  for (int i = 0; i < 64; ++i)
+    scene.add_sphere({u(rng) * 4, u(rng) * 4, u(rng) * 4}, 0.05f + 0.5f * std::abs(u(rng)), 0);
+  const Bvh binary = build_bvh(scene);
+  const Bvh4 tree = collapse_bvh4(binary, true);
+  check_invariants(scene, binary, tree);
+  EXPECT_LT(tree.nodes8.size(), tree.nodes.size());
+  EXPECT_LE(tree.depth8, tree.depth);
+  Counts<Fp32> c;
+  const Bvh4View v = tree.view();
+  testing::compare_accel_on_view<Fp32, Bvh4Accel>(scene, view_with(scene, v), 20000, 5, &c);
+  EXPECT_GT(c.hits, 1000u);
+}
+
 TEST(Bvh4Build, InvariantsOnRandomFileAndDegenerateScenes) {
   for (uint32_t seed = 1; seed <= 3; ++seed) {
     const Scene scene = random_scene(300 * seed, 200 * seed, seed);
     const Bvh binary = build_bvh(scene);
-    check_invariants(scene, binary, collapse_bvh4(binary));
+    check_invariants(scene, binary, collapse_bvh4(binary, true));
   }
   for (const Scene& scene : file_scenes()) {
     SCOPED_TRACE(scene.name);
     const Bvh binary = build_bvh(scene);
-    check_invariants(scene, binary, collapse_bvh4(binary));
+    check_invariants(scene, binary, collapse_bvh4(binary, true));
   }
   Scene empty;
   const Bvh4 none = build_bvh4(empty);
@@ -230,12 +290,14 @@ TEST(Bvh4Build, InvariantsOnRandomFileAndDegenerateScenes) {
 TEST(Bvh4Build, PaperBenchmarkTreeIsAboutAQuarterOfTheBinaryOne) {
   const Scene scene = generate_paper_scene(1000, 1);
   const Bvh binary = build_bvh(scene);
-  const Bvh4 tree = collapse_bvh4(binary);
+  const Bvh4 tree = collapse_bvh4(binary, true);
   check_invariants(scene, binary, tree);
   std::printf(
-      "[ bvh4     ] paper benchmark: %zu binary nodes (depth %u), %zu 4-wide (depth %u), "
-      "collapse %.3f ms\n",
-      binary.nodes.size(), binary.depth, tree.nodes.size(), tree.depth, tree.collapse_ms);
+      "[ bvh4     ] paper benchmark: %zu binary nodes (depth %u), %zu 4-wide (depth %u), %zu "
+      "8-wide (depth %u), both collapses %.3f ms\n",
+      binary.nodes.size(), binary.depth, tree.nodes.size(), tree.depth, tree.nodes8.size(),
+      tree.depth8, tree.collapse_ms);
+  EXPECT_LT(tree.nodes8.size(), tree.nodes.size());
   EXPECT_LT(tree.nodes.size(), binary.nodes.size() / 3);
 }
 
@@ -328,6 +390,8 @@ TEST(Bvh4Accel, TiesGoToTheLowestIdAndDeepTreesStayExact) {
   compare<Fp32>(chain, 3000, 5, &c2);
 }
 
+void hard_rays(const Scene& scene, const Bvh& binary, bool eight);
+
 // Rays chosen to be hard: tangent to a sphere (grazing), from points inside spheres (as a
 // refracted ray travels), along the axes (zero direction components: the safe inverse), and
 // through the corners of the tree's own boxes, where the box test decides at its margin. Also
@@ -344,7 +408,14 @@ TEST(Bvh4Accel, ExactOnGrazingInsideAxisAndCornerRays) {
   for (uint32_t i = 0; i < 30; ++i)
     scene.add_triangle(base + 3 * i, base + 3 * i + 1, base + 3 * i + 2, 0);
   const Bvh binary = build_bvh(scene);
-  const Bvh4 tree = collapse_bvh4(binary);
+  for (const bool eight : widths()) {
+    SCOPED_TRACE(eight ? "8-wide" : "4-wide");
+    hard_rays(scene, binary, eight);
+  }
+}
+
+void hard_rays(const Scene& scene, const Bvh& binary, bool eight) {
+  const Bvh4 tree = collapse_bvh4(binary, eight);
   check_invariants(scene, binary, tree);
   const Bvh4View v = tree.view();
   const SceneView view = view_with(scene, v);
