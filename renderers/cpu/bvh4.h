@@ -120,7 +120,13 @@ struct Bvh4Ray {
   // The four children's boxes at once, conservative as BvhRay<float>::hits: bit k set when the
   // widened interval of child k meets [0, t_limit]; entries (16-byte aligned) gets each lane's
   // widened entry t for near-first ordering and culling.
-  uint32_t hits(const Bvh4Node& n, float t_limit, float* entries) const {
+  __m128 t_limit = _mm_set1_ps(0.0f);  // set_limit's, in every lane
+  void set_limit(float t) { t_limit = _mm_set1_ps(t); }
+  uint32_t hits(const Bvh4Node& n, float t, float* entries) {
+    set_limit(t);
+    return hits(n, entries);
+  }
+  uint32_t hits(const Bvh4Node& n, float* entries) const {
     const __m128 tn_x =
         _mm_mul_ps(_mm_sub_ps(_mm_load_ps(n.bounds[near_plane[0]]), origin[0]), inv_dir[0]);
     const __m128 tf_x =
@@ -145,7 +151,7 @@ struct Bvh4Ray {
     // Rejected when tn > tf, tf < 0 or tn > t_limit: ordered comparisons, so a NaN accepts.
     const __m128 reject =
         _mm_or_ps(_mm_or_ps(_mm_cmpgt_ps(tn, tf), _mm_cmplt_ps(tf, _mm_setzero_ps())),
-                  _mm_cmpgt_ps(tn, _mm_set1_ps(t_limit)));
+                  _mm_cmpgt_ps(tn, t_limit));
     _mm_store_ps(entries, tn);
     return ~uint32_t(_mm_movemask_ps(reject)) & n.mask;
   }
@@ -159,7 +165,8 @@ template <typename WideRay, uint32_t Features, typename P>
 inline Hit<float> wide_closest(const SceneView& scene, const typename WideRay::Node* nodes,
                                const uint32_t* prims, const Ray<float>& ray, float t_max) {
   constexpr uint32_t W = WideRay::Node::kWidth;
-  const WideRay box_ray(ray);
+  WideRay box_ray(ray);
+  box_ray.set_limit(t_max);  // the box test culls beyond the best hit: hit.t
   Hit<float> hit{t_max, kNoPrimitive};
   float limit = t_max;
   uint32_t stack_ref[kBvhWideStackSize<W>];
@@ -177,11 +184,12 @@ inline Hit<float> wide_closest(const SceneView& scene, const typename WideRay::N
             (t < hit.t || (t == hit.t && prim < hit.prim))) {
           hit = {t, prim};
           limit = bvh_next_up(t);
+          box_ray.set_limit(t);
         }
       }
     } else {
       const typename WideRay::Node& n = nodes[ref];
-      uint32_t mask = box_ray.hits(n, hit.t, entries);
+      uint32_t mask = box_ray.hits(n, entries);
       if (mask != 0) {
         const uint32_t a = uint32_t(__builtin_ctz(mask));
         mask &= mask - 1;
@@ -237,12 +245,14 @@ inline Hit<float> wide_closest(const SceneView& scene, const typename WideRay::N
   return hit;
 }
 
-// Any hit before t_max: stops at the first. The nearest hit child next, the others deferred.
+// Any hit before t_max: stops at the first. Leaf children are tested as soon as their box is
+// hit; of the interior children, the nearest next, the others deferred.
 template <typename WideRay, uint32_t Features, typename P>
 inline bool wide_occluded(const SceneView& scene, const typename WideRay::Node* nodes,
                           const uint32_t* prims, const Ray<float>& ray, float t_max) {
   constexpr uint32_t W = WideRay::Node::kWidth;
-  const WideRay box_ray(ray);
+  WideRay box_ray(ray);
+  box_ray.set_limit(t_max);
   uint32_t stack[kBvhWideStackSize<W>];
   uint32_t sp = 0;
   uint32_t ref = 0;
@@ -257,20 +267,37 @@ inline bool wide_occluded(const SceneView& scene, const typename WideRay::Node* 
       }
     } else {
       const typename WideRay::Node& n = nodes[ref];
-      const uint32_t mask = box_ray.hits(n, t_max, entries);
+      uint32_t mask = box_ray.hits(n, entries);
       if (mask != 0) {
-        uint32_t near = uint32_t(__builtin_ctz(mask));
-        for (uint32_t rest = mask & (mask - 1); rest != 0; rest &= rest - 1) {
-          const uint32_t k = uint32_t(__builtin_ctz(rest));
-          if (entries[k] < entries[near]) {
-            stack[sp++] = n.child[near];
-            near = k;
+        // Leaf children tested at once (an occluder ends the query); the nearest interior child
+        // next, the other interior ones deferred.
+        uint32_t next = ~0u;
+        float next_entry = 0;
+        for (; mask != 0; mask &= mask - 1) {
+          const uint32_t k = uint32_t(__builtin_ctz(mask));
+          const uint32_t c = n.child[k];
+          if (bvh4_is_leaf(c)) {
+            const uint32_t first = bvh4_leaf_first(c), end = first + bvh4_leaf_count(c);
+            for (uint32_t i = first; i < end; ++i) {
+              float t;
+              if (BvhAccelT<Features>::template test_primitive<P>(scene, ray, prims[i], t_max, &t))
+                return true;
+            }
+          } else if (next == ~0u) {
+            next = c;
+            next_entry = entries[k];
+          } else if (entries[k] < next_entry) {
+            stack[sp++] = next;
+            next = c;
+            next_entry = entries[k];
           } else {
-            stack[sp++] = n.child[k];
+            stack[sp++] = c;
           }
         }
-        ref = n.child[near];
-        continue;
+        if (next != ~0u) {
+          ref = next;
+          continue;
+        }
       }
     }
     if (sp == 0) break;
@@ -305,7 +332,13 @@ struct Bvh8Ray {
     }
   }
 
-  uint32_t hits(const Bvh8Node& n, float t_limit, float* entries) const {
+  __m256 t_limit = _mm256_set1_ps(0.0f);
+  void set_limit(float t) { t_limit = _mm256_set1_ps(t); }
+  uint32_t hits(const Bvh8Node& n, float t, float* entries) {
+    set_limit(t);
+    return hits(n, entries);
+  }
+  uint32_t hits(const Bvh8Node& n, float* entries) const {
     const auto slab = [&](uint32_t plane, uint32_t a) {
       return _mm256_mul_ps(_mm256_sub_ps(_mm256_load_ps(n.bounds[plane]), origin[a]), inv_dir[a]);
     };
@@ -322,7 +355,7 @@ struct Bvh8Ray {
     const __m256 reject =
         _mm256_or_ps(_mm256_or_ps(_mm256_cmp_ps(tn, tf, _CMP_GT_OQ),
                                   _mm256_cmp_ps(tf, _mm256_setzero_ps(), _CMP_LT_OQ)),
-                     _mm256_cmp_ps(tn, _mm256_set1_ps(t_limit), _CMP_GT_OQ));
+                     _mm256_cmp_ps(tn, t_limit, _CMP_GT_OQ));
     _mm256_store_ps(entries, tn);
     return ~uint32_t(_mm256_movemask_ps(reject)) & n.mask;
   }
