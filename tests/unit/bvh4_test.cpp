@@ -185,7 +185,7 @@ void expect_lanes_are_the_scalar_test() {
     node.mask = (1u << W) - 1;
     const float limit = pick(rng) == 0 ? 3.0e38f : std::abs(u(rng)) * scale * 2;
     const BvhRay<float> scalar(ray);
-    const WideRay wide(ray);
+    WideRay wide(ray);
     alignas(32) float entries[W];
     const uint32_t mask = wide.hits(node, limit, entries);
     for (uint32_t k = 0; k < W; ++k) {
@@ -217,7 +217,7 @@ TEST(Bvh4Ray, UnusedSlotsAndNaNs) {
   Ray<float> ray;
   ray.origin = {0, 0, 0};
   ray.dir = {0, 0, 1};
-  const Bvh4Ray wide(ray);
+  Bvh4Ray wide(ray);
   Bvh4Node node;
   const float inf = std::numeric_limits<float>::infinity();
   for (uint32_t k = 0; k < 4; ++k)
