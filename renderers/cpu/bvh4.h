@@ -95,9 +95,9 @@ constexpr uint32_t kBvh4StackSize = kBvhWideStackSize<4>;
 // A float ray prepared for the SSE box test: origin and BvhRay's safe inverse direction in all
 // four lanes, and for each axis which plane the ray meets first (the low one when the inverse
 // direction is positive). With lo <= hi the low plane's t is then the smaller of the two, which
-// is what BvhRay<float>::hits takes by comparison: inv is never 0 and never infinite and the
-// bounds are finite, so no NaN arises and the two ways give the same floats (up to the sign
-// of a zero, which no comparison below sees).
+// is what BvhRay<float>::hits takes by comparison: inv is never 0 and never infinite and no
+// bound is NaN, so no slab t is NaN and the two ways give the same floats (up to the sign of a
+// zero, which no comparison below sees).
 struct Bvh4Ray {
   using Node = Bvh4Node;
   __m128 origin[3];
@@ -117,15 +117,18 @@ struct Bvh4Ray {
     }
   }
 
-  // The four children's boxes at once, conservative as BvhRay<float>::hits: bit k set when the
-  // widened interval of child k meets [0, t_limit]; entries (16-byte aligned) gets each lane's
-  // widened entry t for near-first ordering and culling.
-  __m128 t_limit = _mm_set1_ps(0.0f);  // set_limit's, in every lane
+  // The far end of the interval a box must meet, in every lane (set once a query, and again
+  // when the best hit moves).
+  __m128 t_limit = _mm_set1_ps(0.0f);
   void set_limit(float t) { t_limit = _mm_set1_ps(t); }
   uint32_t hits(const Bvh4Node& n, float t, float* entries) {
     set_limit(t);
     return hits(n, entries);
   }
+
+  // The four children's boxes at once, conservative as BvhRay<float>::hits: bit k set when the
+  // widened interval of child k meets [0, t_limit]; entries (16-byte aligned) gets each lane's
+  // widened entry t for near-first ordering and culling.
   uint32_t hits(const Bvh4Node& n, float* entries) const {
     const __m128 tn_x =
         _mm_mul_ps(_mm_sub_ps(_mm_load_ps(n.bounds[near_plane[0]]), origin[0]), inv_dir[0]);
