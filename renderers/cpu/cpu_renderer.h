@@ -26,25 +26,9 @@ namespace raylab {
 
 enum class CpuThreading { Single, OpenMP };
 
-// The feature sets (features.h) a specialised CPU renderer compiles the tracer for, smallest
-// first: cuda_bvh.cu's four. Point and directional lights cost one branch and stay in every set.
-constexpr uint32_t kCpuLightsBasic = kFeaturePointLight | kFeatureDirectionalLight;
-constexpr uint32_t kCpuSpheresMirrors =
-    kFeatureSpheres | kFeatureReflection | kCpuLightsBasic | kFeatureAreaLight;  // paper benchmark
-constexpr uint32_t kCpuSpheresAll = kAllFeatures & ~kFeatureTriangles;
-constexpr uint32_t kCpuOpaqueAll = kAllFeatures & ~kFeatureRefraction;
-constexpr uint32_t kCpuFeatureSets[] = {kCpuSpheresMirrors, kCpuSpheresAll, kCpuOpaqueAll,
-                                        kAllFeatures};
-
-// The smallest of kCpuFeatureSets that covers a scene's `features` (kAllFeatures covers any).
-constexpr uint32_t cpu_feature_set(uint32_t features) {
-  for (uint32_t set : kCpuFeatureSets)
-    if (covers(set, features)) return set;
-  return kAllFeatures;
-}
-
-// General: one tracer, compiled for every feature. Specialised: one per kCpuFeatureSets entry;
-// prepare() picks cpu_feature_set(scene's features), and PrepareStats::kernel names it.
+// General: one tracer, compiled for every feature. Specialised: one per kSpecialisedFeatureSets
+// entry; prepare() picks specialised_feature_set(scene's features), and PrepareStats::kernel names
+// it.
 enum class CpuKernels { General, Specialised };
 
 // The Accel a tracer compiled for `Features` traverses with: an Accel whose primitive tests take
@@ -143,8 +127,8 @@ class CpuRenderer final : public Renderer {
     width_ = settings.width ? settings.width : scene.camera.width;
     height_ = settings.height ? settings.height : scene.camera.height;
     accel_.build(scene, view_);
-    kernel_set_ =
-        Kernels == CpuKernels::Specialised ? cpu_feature_set(scene.features()) : kAllFeatures;
+    kernel_set_ = Kernels == CpuKernels::Specialised ? specialised_feature_set(scene.features())
+                                                     : kAllFeatures;
     pixel_ = pixel_fn_for(kernel_set_);
   }
 
@@ -212,11 +196,11 @@ class CpuRenderer final : public Renderer {
 
   template <size_t I = 0>
   static PixelFn pixel_fn_for(uint32_t set) {
-    if constexpr (Kernels == CpuKernels::General || I == std::size(kCpuFeatureSets)) {
+    if constexpr (Kernels == CpuKernels::General || I == std::size(kSpecialisedFeatureSets)) {
       return &render_pixel<P, typename AccelForFeatures<Accel, kAllFeatures>::type, kAllFeatures,
                            Walk>;
     } else {
-      constexpr uint32_t kSet = kCpuFeatureSets[I];
+      constexpr uint32_t kSet = kSpecialisedFeatureSets[I];
       if (set == kSet)
         return &render_pixel<P, typename AccelForFeatures<Accel, kSet>::type, kSet, Walk>;
       return pixel_fn_for<I + 1>(set);

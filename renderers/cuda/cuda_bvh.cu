@@ -26,15 +26,6 @@
 namespace raylab {
 namespace {
 
-// The feature sets a kernel is compiled for, smallest first. Point and directional lights cost
-// one branch and stay in every set.
-constexpr uint32_t kLightsBasic = kFeaturePointLight | kFeatureDirectionalLight;
-constexpr uint32_t kSpheresMirrors =
-    kFeatureSpheres | kFeatureReflection | kLightsBasic | kFeatureAreaLight;  // paper benchmark
-constexpr uint32_t kSpheresAll = kAllFeatures & ~kFeatureTriangles;
-constexpr uint32_t kOpaqueAll = kAllFeatures & ~kFeatureRefraction;
-constexpr uint32_t kFeatureSets[] = {kSpheresMirrors, kSpheresAll, kOpaqueAll, kAllFeatures};
-
 // From this many primitives the BVH is built on the GPU (RAYLAB_BVH_BUILDER=sah|lbvh|auto
 // overrides). The host's SAH build grows as n log n on the CPU's cores, the LBVH's is a few
 // passes over the primitives on the GPU; below this size the SAH tree, which renders faster
@@ -107,13 +98,13 @@ Kernel kernel_with_stack(bool lbvh_tree) {
 // The smallest compiled feature set that covers `features` (into *chosen), and its kernel.
 template <size_t I = 0>
 Kernel kernel_for(uint32_t features, bool lbvh_tree, uint32_t* chosen) {
-  if constexpr (I == std::size(kFeatureSets)) {
+  if constexpr (I == std::size(kSpecialisedFeatureSets)) {
     *chosen = kAllFeatures;
     return kernel_with_stack<kAllFeatures>(lbvh_tree);
   } else {
-    if (covers(kFeatureSets[I], features)) {
-      *chosen = kFeatureSets[I];
-      return kernel_with_stack<kFeatureSets[I]>(lbvh_tree);
+    if (covers(kSpecialisedFeatureSets[I], features)) {
+      *chosen = kSpecialisedFeatureSets[I];
+      return kernel_with_stack<kSpecialisedFeatureSets[I]>(lbvh_tree);
     }
     return kernel_for<I + 1>(features, lbvh_tree, chosen);
   }

@@ -102,31 +102,31 @@ TEST(CpuBvh, HardScenesMatchCpuOmp) {
 TEST(CpuBvh, FeatureSetIsTheSmallestThatCovers) {
   // The paper's benchmark: spheres, mirrors, area lights.
   const Scene bench = generate_paper_scene(1000, 1);
-  EXPECT_EQ(cpu_feature_set(bench.features()), kCpuSpheresMirrors)
+  EXPECT_EQ(specialised_feature_set(bench.features()), kSpheresMirrors)
       << describe_features(bench.features());
   // Glass spheres: refraction, no triangles.
   const Scene glass = load_scene_file(scene_path("hard/glass-sphere.json"));
   ASSERT_TRUE(glass.features() & kFeatureRefraction);
   ASSERT_FALSE(glass.features() & kFeatureTriangles);
-  EXPECT_EQ(cpu_feature_set(glass.features()), kCpuSpheresAll);
+  EXPECT_EQ(specialised_feature_set(glass.features()), kSpheresAll);
   // Triangles without refraction, then with it.
   Scene tetra = load_scene_file(scene_path("obj-tetra.json"));
   ASSERT_TRUE(tetra.features() & kFeatureTriangles);
-  const uint32_t with_refraction = cpu_feature_set(tetra.features() | kFeatureRefraction);
+  const uint32_t with_refraction = specialised_feature_set(tetra.features() | kFeatureRefraction);
   EXPECT_EQ(with_refraction, kAllFeatures);
   for (Material& m : tetra.materials) m.transparency = 0;
-  EXPECT_EQ(cpu_feature_set(tetra.features()), kCpuOpaqueAll);
+  EXPECT_EQ(specialised_feature_set(tetra.features()), kOpaqueAll);
   // Each set covers what it is picked for, and no smaller set does.
   for (uint32_t used : {0u, uint32_t(kFeatureSpheres), bench.features(), glass.features(),
                         tetra.features(), kAllFeatures}) {
-    const uint32_t set = cpu_feature_set(used);
+    const uint32_t set = specialised_feature_set(used);
     EXPECT_TRUE(covers(set, used));
-    for (uint32_t smaller : kCpuFeatureSets) {
+    for (uint32_t smaller : kSpecialisedFeatureSets) {
       if (smaller == set) break;
       EXPECT_FALSE(covers(smaller, used)) << describe_features(used);
     }
   }
-  EXPECT_EQ(cpu_feature_set(0), kCpuSpheresMirrors);
+  EXPECT_EQ(specialised_feature_set(0), kSpheresMirrors);
 }
 
 TEST(CpuBvh, PrepareNamesTheTreeAndTheKernel) {
@@ -134,7 +134,7 @@ TEST(CpuBvh, PrepareNamesTheTreeAndTheKernel) {
   const PrepareStats wide = prepared("bvh4", bench);
   EXPECT_EQ(wide.accel, "sah-cpu-4wide-sse");
   EXPECT_EQ(wide.kernel,
-            "render_pixel<" + describe_features(kCpuSpheresMirrors) + ">, recursive walk");
+            "render_pixel<" + describe_features(kSpheresMirrors) + ">, recursive walk");
   EXPECT_GT(wide.accel_nodes, 0u);
   const PrepareStats chosen = prepared("auto", bench);
   EXPECT_EQ(chosen.accel, cpu_has_avx2() ? "sah-cpu-8wide-avx2" : "sah-cpu-4wide-sse");
@@ -150,11 +150,10 @@ TEST(CpuBvh, PrepareNamesTheTreeAndTheKernel) {
   EXPECT_GT(binary.accel_nodes, 3 * wide.accel_nodes);
   const PrepareStats glass =
       prepared("bvh4", load_scene_file(scene_path("hard/glass-sphere.json")));
-  EXPECT_EQ(glass.kernel,
-            "render_pixel<" + describe_features(kCpuSpheresAll) + ">, recursive walk");
+  EXPECT_EQ(glass.kernel, "render_pixel<" + describe_features(kSpheresAll) + ">, recursive walk");
   const Scene tetra = load_scene_file(scene_path("obj-tetra.json"));
   ASSERT_TRUE(tetra.features() & kFeatureTriangles);
-  const uint32_t set = cpu_feature_set(tetra.features());
+  const uint32_t set = specialised_feature_set(tetra.features());
   EXPECT_EQ(prepared("bvh4", tetra).kernel,
             "render_pixel<" +
                 (set == kAllFeatures ? std::string("all features") : describe_features(set)) +
