@@ -124,6 +124,21 @@ inline Scene random_scene(uint32_t spheres, uint32_t triangles, uint32_t seed) {
   return scene;
 }
 
+// 4000 spheres along x, each 0.3% larger than the last and 3 radii on: SAH would peel one a
+// level, so the depth limit must hold (and traversal stay exact).
+inline Scene sphere_chain() {
+  Scene chain;
+  chain.add_material(Material{});
+  float x = 0;
+  for (int i = 0; i < 4000; ++i) {
+    const float r = 1e-3f * std::pow(1.003f, float(i));
+    chain.add_sphere({x, 0, 0}, r, 0);
+    x += 3 * r;
+  }
+  chain.name = "chain";
+  return chain;
+}
+
 inline std::vector<Scene> file_scenes() {
   std::vector<Scene> scenes;
   const std::filesystem::path root = std::filesystem::path(RAYLAB_SOURCE_DIR) / "scenes";

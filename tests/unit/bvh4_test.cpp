@@ -377,15 +377,7 @@ TEST(Bvh4Accel, TiesGoToTheLowestIdAndDeepTreesStayExact) {
   compare<Fp32>(copies, 6000, 9, &c);
   EXPECT_GT(c.hits, c.rays / 10);
 
-  Scene chain;
-  chain.add_material(Material{});
-  float x = 0;
-  for (int i = 0; i < 4000; ++i) {
-    const float r = 1e-3f * std::pow(1.003f, float(i));
-    chain.add_sphere({x, 0, 0}, r, 0);
-    x += 3 * r;
-  }
-  chain.name = "chain";
+  const Scene chain = testing::sphere_chain();
   Counts<Fp32> c2;
   compare<Fp32>(chain, 3000, 5, &c2);
 }

@@ -68,14 +68,7 @@ TEST(BvhBuild, DegenerateScenes) {
 // A long chain of spheres of doubling size along one axis: SAH would peel one per level; the
 // depth limit must hold and traversal must stay exact.
 TEST(BvhBuild, DepthLimitHoldsOnSkewedScenes) {
-  Scene chain;
-  chain.add_material(Material{});
-  float x = 0;
-  for (int i = 0; i < 4000; ++i) {
-    const float r = 1e-3f * std::pow(1.003f, float(i));
-    chain.add_sphere({x, 0, 0}, r, 0);
-    x += 3 * r;
-  }
+  const Scene chain = testing::sphere_chain();
   const Bvh bvh = build_bvh(chain);
   check_invariants(chain, bvh);
   Counts<Fp32> counts;
