@@ -12,6 +12,7 @@
 #include "profiling/nvtx.h"
 #include "renderers/core/image_compare.h"
 #include "renderers/core/image_io.h"
+#include "renderers/core/stopwatch.h"
 #include "renderers/registry.h"
 #include "renderers/scene/generator.h"
 #include "renderers/scene/scene_json.h"
@@ -23,10 +24,6 @@ using nlohmann::json;
 namespace {
 
 using Clock = std::chrono::steady_clock;
-
-double ms_since(Clock::time_point start) {
-  return std::chrono::duration<double, std::milli>(Clock::now() - start).count();
-}
 
 // Records keep the error on one line.
 std::string one_line(std::string text) {

@@ -13,6 +13,7 @@
 #include "experiments/gpu_clocks.h"
 #include "experiments/point_runner.h"
 #include "experiments/run_progress.h"
+#include "renderers/core/stopwatch.h"
 #include "renderers/registry.h"
 
 namespace raylab {
@@ -22,10 +23,6 @@ using nlohmann::json;
 namespace {
 
 using Clock = std::chrono::steady_clock;
-
-double ms_since(Clock::time_point start) {
-  return std::chrono::duration<double, std::milli>(Clock::now() - start).count();
-}
 
 std::optional<GpuClocks> clocks_from_json(const json& j) {
   if (!j.is_object()) return std::nullopt;

@@ -22,6 +22,7 @@
 #include "profiling/cupti_api.h"
 #include "profiling/gpu_devices.h"
 #include "profiling/metric_catalog.h"
+#include "renderers/core/stopwatch.h"
 
 #ifdef RAYLAB_HAVE_CUPTI
 #include <cuda.h>
@@ -32,10 +33,6 @@ namespace raylab {
 namespace {
 
 using Clock = std::chrono::steady_clock;
-
-double ms_since(Clock::time_point start) {
-  return std::chrono::duration<double, std::milli>(Clock::now() - start).count();
-}
 
 MetricsResult unavailable(std::string reason) {
   MetricsResult r;

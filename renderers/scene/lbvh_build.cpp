@@ -8,15 +8,12 @@
 #include <vector>
 
 #include "renderers/core/lbvh.h"
+#include "renderers/core/stopwatch.h"
 
 namespace raylab {
 namespace {
 
 using Clock = std::chrono::steady_clock;
-
-double ms_since(Clock::time_point start) {
-  return std::chrono::duration<double, std::milli>(Clock::now() - start).count();
-}
 
 // 1024 cells over the extent, or 0 for a flat axis (lbvh_cell).
 float cell_scale(float lo, float hi) {
