@@ -21,16 +21,7 @@ work=$(mktemp -d)
 bin=build/gpu/raylab
 mkdir -p "$out"
 
-if [ -d .device-debs ]; then
-  for deb in .device-debs/*.deb; do
-    pkg=$(dpkg-deb -f "$deb" Package)
-    dpkg-query -W -f='${Status}' "$pkg" 2>/dev/null | grep -q "install ok installed" && continue
-    dpkg -x "$deb" /opt/raylab-deps
-  done
-  export CMAKE_PREFIX_PATH=/opt/raylab-deps/usr${CMAKE_PREFIX_PATH:+:$CMAKE_PREFIX_PATH}
-  export PATH=/opt/raylab-deps/usr/bin:$PATH
-  export LD_LIBRARY_PATH=/opt/raylab-deps/usr/lib/x86_64-linux-gnu${LD_LIBRARY_PATH:+:$LD_LIBRARY_PATH}
-fi
+. scripts/use-device-debs.sh >/dev/null
 
 ensure_built() {
   [ -x "$bin" ] && cmake --build --preset gpu -j "$(nproc)" >/dev/null 2>&1 && return 0

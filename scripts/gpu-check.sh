@@ -13,19 +13,8 @@ mkdir -p "$out"
 status=0
 step() { echo "=== $*"; }
 
-# Packages the device image may lack come carried as .deb files (scripts/fetch-device-debs.sh),
-# unpacked beside the system, never over it.
-if [ -d .device-debs ]; then
-  step "unpack carried packages into /opt/raylab-deps"
-  for deb in .device-debs/*.deb; do
-    pkg=$(dpkg-deb -f "$deb" Package)
-    dpkg-query -W -f='${Status}' "$pkg" 2>/dev/null | grep -q "install ok installed" && continue
-    dpkg -x "$deb" /opt/raylab-deps && echo "  $pkg"
-  done
-  export CMAKE_PREFIX_PATH=/opt/raylab-deps/usr${CMAKE_PREFIX_PATH:+:$CMAKE_PREFIX_PATH}
-  export PATH=/opt/raylab-deps/usr/bin:$PATH
-  export LD_LIBRARY_PATH=/opt/raylab-deps/usr/lib/x86_64-linux-gnu${LD_LIBRARY_PATH:+:$LD_LIBRARY_PATH}
-fi
+step "carried packages"
+. scripts/use-device-debs.sh
 
 step "nvidia-smi"
 nvidia-smi 2>&1 | tee "$out/nvidia-smi.txt" || true
