@@ -28,6 +28,7 @@ struct ProfileOptions {
   std::string variant;
   RenderSettings settings;
   std::string metrics = "paper";
+  std::string cache_control = "none";
   std::string json_file;
   bool list_metrics = false;
   int timing_runs = 0;  // pairs of runs without and with the Activity API, to show its overhead
@@ -230,7 +231,8 @@ void run_gpu(const ProfileOptions& o, const VariantInfo& info, Renderer& rendere
   {
     NvtxRange range(nvtx_names::kMetricsPass);
     Image scratch;
-    result = collect_gpu_metrics(metrics, [&] { renderer.render(scratch); });
+    result = collect_gpu_metrics(metrics, [&] { renderer.render(scratch); },
+                                 {parse_cache_control(o.cache_control)});
   }
   doc["metrics"] = to_json(result);
   if (result.status != "ok") {
@@ -239,10 +241,12 @@ void run_gpu(const ProfileOptions& o, const VariantInfo& info, Renderer& rendere
   }
 
   std::printf(
-      "%s on %s, %ux%u, %u spp, depth %u: %zu kernel launches, %d passes, metrics "
-      "pass %.1f ms\n",
+      "%s on %s, %ux%u, %u spp, depth %u: %zu kernel launches, %d passes (%s replay, cache "
+      "control %s), metrics pass %.1f ms\n",
       info.name.c_str(), o.scene_file.c_str(), image.width, image.height, o.settings.spp,
-      o.settings.max_depth, result.kernels.size(), result.passes, result.collection_ms);
+      o.settings.max_depth, result.kernels.size(), result.passes,
+      result.cache_control == CacheControl::kAll ? "user" : "kernel",
+      to_string(result.cache_control), result.collection_ms);
   if (!result.reason.empty()) std::printf("note: %s\n", result.reason.c_str());
   // One table per kernel (launches of the same kernel aggregated), then the whole frame.
   std::vector<std::string> kernel_order;
@@ -364,6 +368,11 @@ const CommandRegistrar kProfile{
           cmd->add_option("--metrics", o->metrics,
                           "paper | all | none | comma-separated catalog or hardware metric names")
               ->capture_default_str();
+      cmd->add_option("--cache-control", o->cache_control,
+                      "none: kernel replay, caches as each pass finds them; all: user replay, "
+                      "L2 evicted before each pass (reproducible DRAM reads and L2 hit rates)")
+          ->check(CLI::IsMember({"none", "all"}))
+          ->capture_default_str();
       cmd->add_option("--json", o->json_file, "Also write the results as JSON to FILE");
       cmd->add_flag("--list-metrics", o->list_metrics,
                     "Print the metric catalog and exit (with --json FILE: also as JSON)");

@@ -197,7 +197,8 @@ json run_point(const Point& p, PointContext& ctx) {
       auto work = [&] { renderer->render(scratch); };
       try {
         if (cuda) {
-          rec["metrics"] = to_json(collect_gpu_metrics(ctx.spec.metrics, work));
+          rec["metrics"] = to_json(collect_gpu_metrics(
+              ctx.spec.metrics, work, {parse_cache_control(ctx.spec.metrics_cache_control)}));
         } else {
           rec["metrics"] = {{"status", "unavailable"},
                             {"reason", "CPU variant: the GPU metrics do not apply"},

@@ -10,6 +10,7 @@
 #include "experiments/environment.h"
 #include "experiments/sha256.h"
 #include "profiling/metric_catalog.h"
+#include "profiling/metrics_collector.h"
 
 namespace raylab {
 namespace {
@@ -400,7 +401,7 @@ ExperimentSpec parse_spec(const std::string& text, const std::string& origin) {
   if (!doc.is_object()) p.fail("(top level)", "expected an object");
   p.check_keys(doc, "",
                {"name", "description", "notes", "scenes", "axes", "exclude", "only", "repetitions",
-                "metrics", "references", "images"});
+                "metrics", "metrics_cache_control", "references", "images"});
   ExperimentSpec spec;
   spec.document = doc;
   spec.sha256 = sha256_hex(text);
@@ -436,6 +437,14 @@ ExperimentSpec parse_spec(const std::string& text, const std::string& origin) {
   if (doc.contains("only")) parse_filters(p, doc["only"], "only", spec.only);
   if (doc.contains("repetitions")) parse_repetitions(p, doc["repetitions"], spec.repetitions);
   if (doc.contains("metrics")) parse_metrics(p, doc["metrics"], spec);
+  if (doc.contains("metrics_cache_control")) {
+    spec.metrics_cache_control = p.string(doc["metrics_cache_control"], "metrics_cache_control");
+    try {
+      parse_cache_control(spec.metrics_cache_control);
+    } catch (const std::invalid_argument& e) {
+      p.fail("metrics_cache_control", e.what());
+    }
+  }
   if (doc.contains("references")) parse_references(p, doc["references"], spec.references);
   if (doc.contains("images")) parse_images(p, doc["images"], spec.images);
   return spec;

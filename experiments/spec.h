@@ -74,6 +74,8 @@ struct ExperimentSpec {
   StoppingRule repetitions;
   std::string metrics_spec = "none";  // as written: none, paper, all, or names
   std::vector<std::string> metrics;   // expanded; empty = none
+  // "none" (kernel replay) or "all" (user replay, L2 evicted before each pass): CacheControl.
+  std::string metrics_cache_control = "none";
   ReferenceSpec references;
   ImageSpec images;
 };

@@ -1,4 +1,4 @@
-// The GPU metrics collector (CUPTI range profiler, auto range + kernel replay) and the CPU
+// The GPU metrics collector (CUPTI range profiler, auto range + kernel or user replay) and the CPU
 // counters (getrusage + perf_event_open). The call sequence follows docs/cupti-metrics.md,
 // section 1; every CUPTI call is checked and its failure becomes the result's one-line reason.
 #include "profiling/metrics_collector.h"
@@ -22,6 +22,9 @@
 #include "profiling/cupti_api.h"
 #include "profiling/gpu_devices.h"
 #include "profiling/metric_catalog.h"
+#ifdef RAYLAB_HAVE_CUPTI
+#include "profiling/l2_flush.h"
+#endif
 #include "renderers/core/stopwatch.h"
 
 #ifdef RAYLAB_HAVE_CUPTI
@@ -44,6 +47,16 @@ MetricsResult unavailable(std::string reason) {
 // The kernel duration weights rates and percentages when kernels are aggregated.
 constexpr const char* kDurationMetric = "gpu__time_duration.sum";
 
+// The hardware metrics the range profiler is configured with: those of the catalog metrics, plus
+// the duration, in name order. That is the order scripts/validate-metrics.sh hands ncu, so both
+// tools can schedule the counters into the same passes.
+std::vector<std::string> configured_hw_metrics(const std::vector<std::string>& names) {
+  std::vector<std::string> hw = hw_metrics_for(names);
+  if (std::find(hw.begin(), hw.end(), kDurationMetric) == hw.end()) hw.push_back(kDurationMetric);
+  std::sort(hw.begin(), hw.end());
+  return hw;
+}
+
 #ifdef RAYLAB_HAVE_CUPTI
 
 std::string cuda_error(const char* call, cudaError_t e) {
@@ -55,7 +68,7 @@ std::string cuda_error(const char* call, cudaError_t e) {
 // from being counted twice.
 struct LaunchLog {
   std::mutex mutex;
-  std::vector<std::string> names;
+  std::vector<std::string> names;  // every launch seen, all passes of a user replay included
 };
 thread_local bool t_in_runtime_launch = false;
 
@@ -180,7 +193,7 @@ class RangeProfilerRun {
   ~RangeProfilerRun() { teardown(); }
 
   // Returns an empty string on success, else the one-line reason.
-  std::string setup(const std::vector<std::string>& hw_metrics,
+  std::string setup(const std::vector<std::string>& hw_metrics, CUpti_ProfilerReplayMode replay,
                     std::map<std::string, std::string>& units) {
     hw_names_.clear();
     for (const std::string& m : hw_metrics) hw_names_.push_back(m.c_str());
@@ -300,8 +313,8 @@ class RangeProfilerRun {
     config.pConfig = config_.data();
     config.counterDataImageSize = counter_data_.size();
     config.pCounterDataImage = counter_data_.data();
-    config.range = CUPTI_AutoRange;          // one range per kernel launch
-    config.replayMode = CUPTI_KernelReplay;  // every metric of a range from the same launch
+    config.range = CUPTI_AutoRange;  // one range per kernel launch
+    config.replayMode = replay;
     config.maxRangesPerPass = kMaxRanges;
     config.numNestingLevels = 1;
     config.minNestingLevel = 1;
@@ -322,17 +335,15 @@ class RangeProfilerRun {
     return "";
   }
 
-  std::string stop() {
+  // Ends a pass; `all_submitted` says whether the range profiler needs no further pass.
+  std::string stop(bool& all_submitted) {
     started_ = false;
     CUpti_RangeProfiler_Stop_Params p{};
     p.structSize = CUpti_RangeProfiler_Stop_Params_STRUCT_SIZE;
     p.pRangeProfilerObject = object_;
     if (auto r = a_.cuptiRangeProfilerStop(&p); r != CUPTI_SUCCESS)
       return cupti::error_message(a_, "cuptiRangeProfilerStop", r);
-    // Kernel replay runs every pass inside each launch, so one Start/Stop covers them all.
-    if (!p.isAllPassSubmitted)
-      return "the range profiler reports passes still to run after kernel replay (pass " +
-             std::to_string(p.passIndex) + " of " + std::to_string(passes_) + ")";
+    all_submitted = p.isAllPassSubmitted != 0;
     return "";
   }
 
@@ -372,9 +383,15 @@ class RangeProfilerRun {
 
   int passes() const { return passes_; }
   const std::string& chip() const { return chip_; }
-  std::vector<std::string> launch_names() {
+  size_t launches_seen() {
     std::lock_guard<std::mutex> lock(launches_.mutex);
-    return launches_.names;
+    return launches_.names.size();
+  }
+  std::vector<std::string> launch_names(size_t first_count) {
+    std::lock_guard<std::mutex> lock(launches_.mutex);
+    std::vector<std::string> names = launches_.names;
+    if (names.size() > first_count) names.resize(first_count);
+    return names;
   }
 
   static constexpr size_t kMaxRanges = 2048;
@@ -428,8 +445,21 @@ class RangeProfilerRun {
 
 }  // namespace
 
+const char* to_string(CacheControl c) {
+  return c == CacheControl::kAll ? "all" : "none";
+}
+
+CacheControl parse_cache_control(const std::string& text) {
+  if (text == "none") return CacheControl::kNone;
+  if (text == "all") return CacheControl::kAll;
+  throw std::invalid_argument("unknown cache control '" + text +
+                              "': use none (kernel replay, caches as found) or all (user replay, "
+                              "L2 evicted before each pass)");
+}
+
 MetricsResult collect_gpu_metrics(const std::vector<std::string>& metrics,
-                                  const std::function<void()>& work) {
+                                  const std::function<void()>& work,
+                                  const CollectOptions& options) {
   const auto start = Clock::now();
   if (metrics.empty()) return MetricsResult{};
   std::vector<CatalogMetric> resolved;
@@ -441,13 +471,13 @@ MetricsResult collect_gpu_metrics(const std::vector<std::string>& metrics,
       for (const std::string& n : expand_metric_list(entry))
         if (std::find(names.begin(), names.end(), n) == names.end()) names.push_back(n);
     for (const std::string& m : names) resolved.push_back(resolve_metric(m));
-    hw = hw_metrics_for(names);
+    hw = configured_hw_metrics(names);
   } catch (const std::invalid_argument& e) {
     return unavailable(e.what());
   }
-  if (std::find(hw.begin(), hw.end(), kDurationMetric) == hw.end()) hw.push_back(kDurationMetric);
 #ifndef RAYLAB_HAVE_CUPTI
   (void)work;
+  (void)options;
   (void)start;
   return unavailable("raylab was built without CUPTI");
 #else
@@ -459,21 +489,53 @@ MetricsResult collect_gpu_metrics(const std::vector<std::string>& metrics,
   if (!a) return unavailable(reason);
 
   MetricsResult result;
+  result.cache_control = options.cache_control;
+  const bool user_replay = options.cache_control == CacheControl::kAll;
   std::vector<std::map<std::string, double>> ranges;
   std::vector<std::string> launch_names;
   size_t dropped = 0;
   std::map<std::string, std::string> hw_units;
   {
+    L2Flusher flusher;  // freed after the run's teardown below, which needs no device memory
     RangeProfilerRun run(*a);
-    if (std::string e = run.setup(hw, hw_units); !e.empty()) return unavailable(e);
-    if (std::string e = run.start(); !e.empty()) return unavailable(e);
-    work();  // an exception here propagates; ~RangeProfilerRun stops and disables
-    if (cudaError_t ce = cudaDeviceSynchronize(); ce != cudaSuccess)
-      return unavailable(cuda_error("cudaDeviceSynchronize after the profiled work", ce));
-    if (std::string e = run.stop(); !e.empty()) return unavailable(e);
+    if (std::string e =
+            run.setup(hw, user_replay ? CUPTI_UserReplay : CUPTI_KernelReplay, hw_units);
+        !e.empty())
+      return unavailable(e);
+    if (user_replay)
+      if (std::string e = flusher.prepare(); !e.empty()) return unavailable(e);
+    // Kernel replay runs every pass inside each launch, so one Start/Stop covers them all. User
+    // replay runs the work once per pass; the flush sits outside Start/Stop, so it is no range.
+    size_t first_pass_launches = 0;
+    int passes_run = 0;
+    for (bool all_submitted = false; !all_submitted;) {
+      if (passes_run > 2 * run.passes() + 2)
+        return unavailable("the range profiler asked for " + std::to_string(passes_run) +
+                           " passes, having planned " + std::to_string(run.passes()));
+      if (user_replay)
+        if (std::string e = flusher.flush(); !e.empty()) return unavailable(e);
+      const size_t seen_before = run.launches_seen();
+      if (std::string e = run.start(); !e.empty()) return unavailable(e);
+      work();  // an exception here propagates; ~RangeProfilerRun stops and disables
+      if (cudaError_t ce = cudaDeviceSynchronize(); ce != cudaSuccess)
+        return unavailable(cuda_error("cudaDeviceSynchronize after the profiled work", ce));
+      if (std::string e = run.stop(all_submitted); !e.empty()) return unavailable(e);
+      const size_t launched = run.launches_seen() - seen_before;
+      if (passes_run == 0)
+        first_pass_launches = launched;
+      else if (launched != first_pass_launches)
+        return unavailable("the profiled work launched " + std::to_string(first_pass_launches) +
+                           " kernels in the first pass but " + std::to_string(launched) +
+                           " in pass " + std::to_string(passes_run + 1) +
+                           ": it cannot be replayed with cache control all");
+      ++passes_run;
+      if (!user_replay && !all_submitted)
+        return unavailable("the range profiler reports passes still to run after kernel replay");
+    }
     if (std::string e = run.decode(ranges, dropped); !e.empty()) return unavailable(e);
-    result.passes = run.passes();
-    launch_names = run.launch_names();
+    // Kernel replay's passes run inside each launch: the planned count is the count run.
+    result.passes = user_replay ? passes_run : run.passes();
+    launch_names = run.launch_names(first_pass_launches);
   }
 
   for (size_t i = 0; i < ranges.size(); ++i) {
@@ -517,13 +579,11 @@ ChipMetricCheck check_metrics_for_chip(const std::string& chip,
     std::vector<std::string> names;
     for (const std::string& entry : metrics)
       for (const std::string& n : expand_metric_list(entry)) names.push_back(n);
-    hw = hw_metrics_for(names);
+    hw = configured_hw_metrics(names);  // the same list the collector configures
   } catch (const std::invalid_argument& e) {
     check.reason = e.what();
     return check;
   }
-  // The same list the collector configures.
-  if (std::find(hw.begin(), hw.end(), kDurationMetric) == hw.end()) hw.push_back(kDurationMetric);
 #ifndef RAYLAB_HAVE_CUPTI
   (void)chip;
   check.reason = "raylab was built without CUPTI";
@@ -591,6 +651,8 @@ nlohmann::json to_json(const MetricsResult& r) {
   nlohmann::json j = {{"status", r.status}};
   if (!r.reason.empty()) j["reason"] = r.reason;
   if (r.status == "ok") {
+    j["cache_control"] = to_string(r.cache_control);
+    j["replay"] = r.cache_control == CacheControl::kAll ? "user" : "kernel";
     j["passes"] = r.passes;
     j["collection_ms"] = r.collection_ms;
     nlohmann::json kernels = nlohmann::json::array();

@@ -1,7 +1,7 @@
-// Hardware metrics of CUDA kernels from the CUPTI range profiler (auto range, kernel replay:
-// one range per launch, every metric of the list from the same launch), and host counters for
-// CPU variants. Metrics come from a pass separate from the timed runs: replay serializes and
-// re-runs kernels, so their durations mean nothing.
+// Hardware metrics of CUDA kernels from the CUPTI range profiler (auto range: one range per
+// launch; kernel replay by default, so every metric of the list comes from the same launch), and
+// host counters for CPU variants. Metrics come from a pass separate from the timed runs: replay
+// serializes and re-runs kernels, so their durations mean nothing.
 #pragma once
 
 #include <cstdint>
@@ -28,9 +28,30 @@ struct KernelMetrics {
   double duration_ns = 0;
 };
 
+// What the caches hold when a profiling pass starts; the names are ncu's --cache-control values.
+enum class CacheControl {
+  // Kernel replay: CUPTI runs each launch once per pass and restores device memory between
+  // passes, so a pass finds the caches as the previous pass or the restore left them. Every
+  // metric of a launch comes from that launch. DRAM reads and L2 hit rates vary by a few percent
+  // from run to run, in ncu (--cache-control none) as here.
+  kNone,
+  // User replay: the whole work runs once per pass, with L2 evicted before each, as ncu's
+  // default (--cache-control all) does. Cache-dependent metrics become reproducible, measured
+  // from cold caches; `work` must draw the same launches each time (a render does).
+  kAll,
+};
+const char* to_string(CacheControl c);
+// "none" or "all"; anything else throws std::invalid_argument naming the accepted values.
+CacheControl parse_cache_control(const std::string& text);
+
+struct CollectOptions {
+  CacheControl cache_control = CacheControl::kNone;
+};
+
 struct MetricsResult {
   std::string status = "not requested";  // "ok" | "unavailable" | "not requested"
   std::string reason;
+  CacheControl cache_control = CacheControl::kNone;
   int passes = 0;
   double collection_ms = 0;
   std::vector<KernelMetrics> kernels;
@@ -39,11 +60,13 @@ struct MetricsResult {
 };
 
 // Runs `work` (which launches CUDA kernels, e.g. one renderer->render(image)) under the CUPTI
-// range profiler with auto range + kernel replay. Never throws for the expected failures (no
-// GPU, no permission, CUPTI missing, unsupported metric): returns status "unavailable" with a
-// one-line reason. Exceptions thrown by `work` itself propagate.
+// range profiler with auto range, once (kernel replay) or once per pass (cache control "all").
+// Never throws for the expected failures (no GPU, no permission, CUPTI missing, unsupported
+// metric): returns status "unavailable" with a one-line reason. Exceptions thrown by `work`
+// itself propagate.
 MetricsResult collect_gpu_metrics(const std::vector<std::string>& metrics,
-                                  const std::function<void()>& work);
+                                  const std::function<void()>& work,
+                                  const CollectOptions& options = {});
 
 nlohmann::json to_json(const MetricsResult& r);
 

@@ -52,7 +52,8 @@ struct Profiled {
   std::string skip;  // set when the test must skip (variant missing, no permission)
 };
 
-Profiled profile_variant(const std::string& name, const std::vector<std::string>& metrics) {
+Profiled profile_variant(const std::string& name, const std::vector<std::string>& metrics,
+                         const CollectOptions& options = {}) {
   Profiled p;
   const VariantInfo* info = Registry::instance().find(name);
   if (!info) {
@@ -63,7 +64,8 @@ Profiled profile_variant(const std::string& name, const std::vector<std::string>
   renderer->prepare(paper_scene(), test_settings());
   Image image;
   renderer->render(image);  // warm-up outside the metrics pass
-  p.result = collect_gpu_metrics(metrics, [&] { renderer->render(image); });
+  p.result = collect_gpu_metrics(
+      metrics, [&] { renderer->render(image); }, options);
   if (p.result.status != "ok" &&
       p.result.reason.find("INSUFFICIENT_PRIVILEGES") != std::string::npos)
     p.skip = "profiling not permitted here: " + p.result.reason;
@@ -191,6 +193,51 @@ TEST(CollectorFailures, PaperListMatchesTheCatalogsPassCount) {
   }
   EXPECT_EQ(p.result.values.size(), expand_metric_list("paper").size());
 }
+
+// Cache control "all" re-runs the frame once per pass (user replay) with L2 evicted before each.
+// Counts that do not depend on caches must equal kernel replay's, launch for launch; cuda-bvh's
+// persistent warps (an atomic tile counter reset per frame) must replay as well.
+class ProfilingCacheControl : public ::testing::TestWithParam<std::string> {};
+
+TEST_P(ProfilingCacheControl, UserReplayCountsEqualKernelReplays) {
+  REQUIRE_GPU();
+  const std::vector<std::string> metrics = {"inst_executed", "flop_count_sp", "divergent_branch",
+                                            "dram_read_throughput", "l2_tex_read_hit_rate"};
+  Profiled kernel_replay = profile_variant(GetParam(), metrics);
+  if (!kernel_replay.skip.empty()) GTEST_SKIP() << kernel_replay.skip;
+  Profiled user_replay = profile_variant(GetParam(), metrics, {CacheControl::kAll});
+  ASSERT_EQ(kernel_replay.result.status, "ok") << kernel_replay.result.reason;
+  ASSERT_EQ(user_replay.result.status, "ok") << user_replay.result.reason;
+  const MetricsResult& k = kernel_replay.result;
+  const MetricsResult& u = user_replay.result;
+  EXPECT_EQ(k.cache_control, CacheControl::kNone);
+  EXPECT_EQ(u.cache_control, CacheControl::kAll);
+  EXPECT_TRUE(u.reason.empty()) << u.reason;
+  EXPECT_EQ(u.passes, k.passes);  // user replay counts the passes it ran; kernel replay plans
+  ASSERT_EQ(u.kernels.size(), k.kernels.size());
+  for (size_t i = 0; i < k.kernels.size(); ++i) {
+    SCOPED_TRACE(k.kernels[i].name + " launch " + std::to_string(i));
+    EXPECT_EQ(u.kernels[i].name, k.kernels[i].name);
+    for (const char* m : {"inst_executed", "flop_count_sp", "divergent_branch"})
+      EXPECT_EQ(u.kernels[i].values.at(m).value, k.kernels[i].values.at(m).value) << m;
+    const double hit = u.kernels[i].values.at("l2_tex_read_hit_rate").value;
+    EXPECT_GE(hit, 0);
+    EXPECT_LE(hit, 100 + 1e-6);
+    EXPECT_GE(u.kernels[i].values.at("dram_read_throughput").value, 0);
+  }
+  nlohmann::json j = to_json(u);
+  EXPECT_EQ(j["cache_control"], "all");
+  EXPECT_EQ(j["replay"], "user");
+}
+
+INSTANTIATE_TEST_SUITE_P(Variants, ProfilingCacheControl,
+                         ::testing::Values("cuda-fixed", "cuda-shared", "cuda-bvh"),
+                         [](const auto& info) {
+                           std::string n = info.param;
+                           for (char& c : n)
+                             if (c == '-') c = '_';
+                           return n;
+                         });
 
 }  // namespace
 }  // namespace raylab

@@ -50,6 +50,7 @@ TEST(ExperimentSpec, ParsesASmallSpec) {
   EXPECT_EQ(spec.references.converged_spp, 16u);
   EXPECT_EQ(spec.metrics_spec, "none");
   EXPECT_TRUE(spec.metrics.empty());
+  EXPECT_EQ(spec.metrics_cache_control, "none");  // default: kernel replay
   EXPECT_EQ(spec.sha256.size(), 64u);
 }
 
@@ -142,6 +143,9 @@ TEST(ExperimentSpec, ErrorsNameTheFileAndTheField) {
        "t.json: repetitions.max_runs: smaller than min_runs"},
       {R"({"name": "x", )" + base + R"(, "axes": {"variant": "a"}, "metrics": "no_such_metric"})",
        "t.json: metrics: "},
+      {R"({"name": "x", )" + base +
+           R"(, "axes": {"variant": "a"}, "metrics_cache_control": "some"})",
+       "t.json: metrics_cache_control: unknown cache control 'some': use none"},
       {R"({"name": "x", )" + base + R"(, "axes": {"variant": "a"}, "images": {"format": "jpg"}})",
        "t.json: images.format: 'jpg' is not one of"},
       {R"({"name": "x", )" + base + R"(, "axes": {"variant": "a"}, "colour": 1})",

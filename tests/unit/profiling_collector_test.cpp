@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <stdexcept>
 #include <string>
 #include <vector>
 
@@ -31,6 +32,28 @@ TEST(MetricsCollector, UnknownMetricIsUnavailableAndNamed) {
   EXPECT_EQ(r.status, "unavailable");
   EXPECT_NE(r.reason.find("bogus_metric"), std::string::npos) << r.reason;
   EXPECT_FALSE(ran);
+}
+
+TEST(MetricsCollector, CacheControlNamesAreNcus) {
+  EXPECT_EQ(parse_cache_control("none"), CacheControl::kNone);
+  EXPECT_EQ(parse_cache_control("all"), CacheControl::kAll);
+  EXPECT_STREQ(to_string(CacheControl::kAll), "all");
+  EXPECT_STREQ(to_string(CacheControl::kNone), "none");
+  try {
+    parse_cache_control("l2");
+    FAIL() << "accepted 'l2'";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("'l2': use none"), std::string::npos) << e.what();
+  }
+}
+
+TEST(MetricsCollector, NoGpuWithFlushedCachesIsUnavailableToo) {
+  if (has_gpu()) GTEST_SKIP() << "a CUDA device is present; this test is for machines without";
+  int runs = 0;
+  MetricsResult r =
+      collect_gpu_metrics({"dram_read_throughput"}, [&] { ++runs; }, {CacheControl::kAll});
+  EXPECT_EQ(r.status, "unavailable");
+  EXPECT_EQ(runs, 0);
 }
 
 TEST(MetricsCollector, NoGpuGivesOneLineReasonWithoutRunningTheWork) {

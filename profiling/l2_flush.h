@@ -1,0 +1,31 @@
+// Evicts the GPU's L2 cache before a metrics pass, so that DRAM reads and L2 hit rates measure
+// the kernel from a known cache state (what ncu --cache-control all does with its own driver
+// hook; CUDA has no public L2 invalidate). It reads a buffer several times the L2's size, so the
+// lines left behind are clean and unrelated to the profiled work. Built without CUDA, it fails.
+#pragma once
+
+#include <cstddef>
+#include <string>
+
+namespace raylab {
+
+class L2Flusher {
+ public:
+  L2Flusher() = default;
+  ~L2Flusher();
+  L2Flusher(const L2Flusher&) = delete;
+  L2Flusher& operator=(const L2Flusher&) = delete;
+
+  // Allocates the eviction buffer on the current device; returns "" or the one-line reason.
+  std::string prepare();
+  // Reads the whole buffer and waits for it; returns "" or the one-line reason.
+  std::string flush();
+  size_t buffer_bytes() const { return bytes_; }
+
+ private:
+  void* buffer_ = nullptr;
+  unsigned* sink_ = nullptr;
+  size_t bytes_ = 0;
+};
+
+}  // namespace raylab
