@@ -68,7 +68,8 @@ std::string cuda_error(const char* call, cudaError_t e) {
 // from being counted twice.
 struct LaunchLog {
   std::mutex mutex;
-  std::vector<std::string> names;  // every launch seen, all passes of a user replay included
+  std::vector<std::string> names;  // every launch between Start and Stop, all passes included
+  bool recording = false;          // between Start and Stop: the L2 flush launches are not ranges
 };
 thread_local bool t_in_runtime_launch = false;
 
@@ -115,6 +116,7 @@ void CUPTIAPI on_launch(void* userdata, CUpti_CallbackDomain domain, CUpti_Callb
   if (driver && t_in_runtime_launch) return;
   if (runtime) t_in_runtime_launch = true;
   std::lock_guard<std::mutex> lock(log->mutex);
+  if (!log->recording) return;
   log->names.push_back(cb->symbolName ? short_kernel_name(cb->symbolName) : "(unnamed kernel)");
 }
 
@@ -332,12 +334,14 @@ class RangeProfilerRun {
     if (auto r = a_.cuptiRangeProfilerStart(&p); r != CUPTI_SUCCESS)
       return cupti::error_message(a_, "cuptiRangeProfilerStart", r);
     started_ = true;
+    set_recording(true);
     return "";
   }
 
   // Ends a pass; `all_submitted` says whether the range profiler needs no further pass.
   std::string stop(bool& all_submitted) {
     started_ = false;
+    set_recording(false);
     CUpti_RangeProfiler_Stop_Params p{};
     p.structSize = CUpti_RangeProfiler_Stop_Params_STRUCT_SIZE;
     p.pRangeProfilerObject = object_;
@@ -397,6 +401,11 @@ class RangeProfilerRun {
   static constexpr size_t kMaxRanges = 2048;
 
  private:
+  void set_recording(bool on) {
+    std::lock_guard<std::mutex> lock(launches_.mutex);
+    launches_.recording = on;
+  }
+
   void teardown() {
     if (started_) {
       CUpti_RangeProfiler_Stop_Params p{};
@@ -440,6 +449,81 @@ class RangeProfilerRun {
   int passes_ = 0;
   LaunchLog launches_;
 };
+
+#endif  // RAYLAB_HAVE_CUPTI
+
+// Metrics that ncu collects by patching the kernel's SASS (smsp__sass_*) run instrumented code,
+// whose own counter updates go through L2. ncu keeps them out of the passes of the hardware
+// counters; sharing a pass, they added 40% to cuda-fixed's DRAM reads and pushed L2 read hit
+// rates past 100% (H100). So the collector runs one range-profiler session per group: the
+// hardware counters (with the duration) first, then the instrumented metrics.
+bool is_instrumented(const std::string& hw_metric) {
+  return hw_metric.find("__sass_") != std::string::npos;
+}
+
+}  // namespace
+
+std::vector<std::vector<std::string>> collection_groups(const std::vector<std::string>& hw) {
+  std::vector<std::string> counters, instrumented;
+  for (const std::string& m : hw) (is_instrumented(m) ? instrumented : counters).push_back(m);
+  std::vector<std::vector<std::string>> groups;
+  for (auto* g : {&counters, &instrumented})
+    if (!g->empty()) groups.push_back(std::move(*g));
+  return groups;
+}
+
+namespace {
+
+#ifdef RAYLAB_HAVE_CUPTI
+
+struct SessionResult {
+  std::vector<std::map<std::string, double>> ranges;
+  std::vector<std::string> launch_names;  // the first pass's
+  std::map<std::string, std::string> units;
+  int passes = 0;
+  size_t dropped = 0;
+};
+
+// One range-profiler session over `hw`. Kernel replay runs every pass inside each launch, so one
+// Start/Stop covers them all. User replay runs the work once per pass with L2 flushed first; the
+// flush sits outside Start/Stop, so it is no range and no launch of the log.
+std::string run_session(const cupti::Api& a, const std::vector<std::string>& hw, bool user_replay,
+                        L2Flusher& flusher, const std::function<void()>& work, SessionResult& out) {
+  RangeProfilerRun run(a);
+  if (std::string e = run.setup(hw, user_replay ? CUPTI_UserReplay : CUPTI_KernelReplay, out.units);
+      !e.empty())
+    return e;
+  size_t first_pass_launches = 0;
+  int passes_run = 0;
+  for (bool all_submitted = false; !all_submitted;) {
+    if (passes_run > 2 * run.passes() + 2)
+      return "the range profiler asked for " + std::to_string(passes_run) +
+             " passes, having planned " + std::to_string(run.passes());
+    if (user_replay)
+      if (std::string e = flusher.flush(); !e.empty()) return e;
+    const size_t seen_before = run.launches_seen();
+    if (std::string e = run.start(); !e.empty()) return e;
+    work();  // an exception here propagates; ~RangeProfilerRun stops and disables
+    if (cudaError_t ce = cudaDeviceSynchronize(); ce != cudaSuccess)
+      return cuda_error("cudaDeviceSynchronize after the profiled work", ce);
+    if (std::string e = run.stop(all_submitted); !e.empty()) return e;
+    const size_t launched = run.launches_seen() - seen_before;
+    if (passes_run == 0)
+      first_pass_launches = launched;
+    else if (launched != first_pass_launches)
+      return "the profiled work launched " + std::to_string(first_pass_launches) +
+             " kernels in the first pass but " + std::to_string(launched) + " in pass " +
+             std::to_string(passes_run + 1) + ": it cannot be replayed with cache control all";
+    ++passes_run;
+    if (!user_replay && !all_submitted)
+      return "the range profiler reports passes still to run after kernel replay";
+  }
+  if (std::string e = run.decode(out.ranges, out.dropped); !e.empty()) return e;
+  // Kernel replay's passes run inside each launch: the planned count is the count run.
+  out.passes = user_replay ? passes_run : run.passes();
+  out.launch_names = run.launch_names(first_pass_launches);
+  return "";
+}
 
 #endif  // RAYLAB_HAVE_CUPTI
 
@@ -496,46 +580,28 @@ MetricsResult collect_gpu_metrics(const std::vector<std::string>& metrics,
   size_t dropped = 0;
   std::map<std::string, std::string> hw_units;
   {
-    L2Flusher flusher;  // freed after the run's teardown below, which needs no device memory
-    RangeProfilerRun run(*a);
-    if (std::string e =
-            run.setup(hw, user_replay ? CUPTI_UserReplay : CUPTI_KernelReplay, hw_units);
-        !e.empty())
-      return unavailable(e);
+    L2Flusher flusher;
     if (user_replay)
       if (std::string e = flusher.prepare(); !e.empty()) return unavailable(e);
-    // Kernel replay runs every pass inside each launch, so one Start/Stop covers them all. User
-    // replay runs the work once per pass; the flush sits outside Start/Stop, so it is no range.
-    size_t first_pass_launches = 0;
-    int passes_run = 0;
-    for (bool all_submitted = false; !all_submitted;) {
-      if (passes_run > 2 * run.passes() + 2)
-        return unavailable("the range profiler asked for " + std::to_string(passes_run) +
-                           " passes, having planned " + std::to_string(run.passes()));
-      if (user_replay)
-        if (std::string e = flusher.flush(); !e.empty()) return unavailable(e);
-      const size_t seen_before = run.launches_seen();
-      if (std::string e = run.start(); !e.empty()) return unavailable(e);
-      work();  // an exception here propagates; ~RangeProfilerRun stops and disables
-      if (cudaError_t ce = cudaDeviceSynchronize(); ce != cudaSuccess)
-        return unavailable(cuda_error("cudaDeviceSynchronize after the profiled work", ce));
-      if (std::string e = run.stop(all_submitted); !e.empty()) return unavailable(e);
-      const size_t launched = run.launches_seen() - seen_before;
-      if (passes_run == 0)
-        first_pass_launches = launched;
-      else if (launched != first_pass_launches)
-        return unavailable("the profiled work launched " + std::to_string(first_pass_launches) +
-                           " kernels in the first pass but " + std::to_string(launched) +
-                           " in pass " + std::to_string(passes_run + 1) +
-                           ": it cannot be replayed with cache control all");
-      ++passes_run;
-      if (!user_replay && !all_submitted)
-        return unavailable("the range profiler reports passes still to run after kernel replay");
+    for (const std::vector<std::string>& group : collection_groups(hw)) {
+      SessionResult session;
+      if (std::string e = run_session(*a, group, user_replay, flusher, work, session); !e.empty())
+        return unavailable(e);
+      if (launch_names.empty() && ranges.empty()) {
+        ranges = std::move(session.ranges);
+        launch_names = std::move(session.launch_names);
+      } else if (session.ranges.size() != ranges.size()) {
+        return unavailable("the profiled work gave " + std::to_string(ranges.size()) +
+                           " ranges for the hardware counters but " +
+                           std::to_string(session.ranges.size()) +
+                           " for the instrumented metrics: its launches differ between runs");
+      } else {
+        for (size_t i = 0; i < ranges.size(); ++i) ranges[i].merge(session.ranges[i]);
+      }
+      result.passes += session.passes;
+      dropped = std::max(dropped, session.dropped);
+      hw_units.merge(session.units);
     }
-    if (std::string e = run.decode(ranges, dropped); !e.empty()) return unavailable(e);
-    // Kernel replay's passes run inside each launch: the planned count is the count run.
-    result.passes = user_replay ? passes_run : run.passes();
-    launch_names = run.launch_names(first_pass_launches);
   }
 
   for (size_t i = 0; i < ranges.size(); ++i) {
@@ -591,16 +657,19 @@ ChipMetricCheck check_metrics_for_chip(const std::string& chip,
 #else
   const cupti::Api* a = cupti::api(&check.reason);
   if (!a) return check;
-  std::vector<const char*> names;
-  for (const std::string& h : hw) names.push_back(h.c_str());
-  HostConfig host;
-  check.reason = build_host_config(*a, chip, nullptr, names, host);
-  destroy_host(*a, host.host);
-  if (!check.reason.empty()) return check;
+  // One configuration per collection group, as the collector runs them.
+  for (const std::vector<std::string>& group : collection_groups(hw)) {
+    std::vector<const char*> names;
+    for (const std::string& h : group) names.push_back(h.c_str());
+    HostConfig host;
+    check.reason = build_host_config(*a, chip, nullptr, names, host);
+    destroy_host(*a, host.host);
+    if (!check.reason.empty()) return check;
+    check.passes += host.passes;
+    check.config_image_bytes += host.config.size();
+    check.units.merge(host.units);
+  }
   check.ok = true;
-  check.passes = host.passes;
-  check.config_image_bytes = host.config.size();
-  check.units = std::move(host.units);
   return check;
 #endif
 }

@@ -231,6 +231,18 @@ TEST(MetricsJson, FollowsTheResultsSchema) {
   EXPECT_FALSE(to_json(bad).contains("kernels"));
 }
 
+TEST(MetricCatalog, InstrumentedMetricsAreCollectedApartFromTheCounters) {
+  const auto groups = collection_groups({"dram__bytes_read.sum", "gpu__time_duration.sum",
+                                         "smsp__sass_inst_executed_op_shared_ld.sum",
+                                         "lts__t_sector_hit_rate.pct"});
+  ASSERT_EQ(groups.size(), 2u);
+  EXPECT_EQ(groups[0], (std::vector<std::string>{"dram__bytes_read.sum", "gpu__time_duration.sum",
+                                                 "lts__t_sector_hit_rate.pct"}));
+  EXPECT_EQ(groups[1], std::vector<std::string>{"smsp__sass_inst_executed_op_shared_ld.sum"});
+  EXPECT_EQ(collection_groups({"smsp__cycles_elapsed.avg"}).size(), 1u);
+  EXPECT_TRUE(collection_groups({}).empty());
+}
+
 // The CUPTI host API needs no GPU: every catalog metric must exist on the chips we measure on.
 TEST(MetricCatalog, EveryHardwareMetricIsValidOnHopper) {
 #ifndef RAYLAB_HAVE_CUPTI
