@@ -450,32 +450,6 @@ class RangeProfilerRun {
   LaunchLog launches_;
 };
 
-#endif  // RAYLAB_HAVE_CUPTI
-
-// Metrics that ncu collects by patching the kernel's SASS (smsp__sass_*) run instrumented code,
-// whose own counter updates go through L2. ncu keeps them out of the passes of the hardware
-// counters; sharing a pass, they added 40% to cuda-fixed's DRAM reads and pushed L2 read hit
-// rates past 100% (H100). So the collector runs one range-profiler session per group: the
-// hardware counters (with the duration) first, then the instrumented metrics.
-bool is_instrumented(const std::string& hw_metric) {
-  return hw_metric.find("__sass_") != std::string::npos;
-}
-
-}  // namespace
-
-std::vector<std::vector<std::string>> collection_groups(const std::vector<std::string>& hw) {
-  std::vector<std::string> counters, instrumented;
-  for (const std::string& m : hw) (is_instrumented(m) ? instrumented : counters).push_back(m);
-  std::vector<std::vector<std::string>> groups;
-  for (auto* g : {&counters, &instrumented})
-    if (!g->empty()) groups.push_back(std::move(*g));
-  return groups;
-}
-
-namespace {
-
-#ifdef RAYLAB_HAVE_CUPTI
-
 struct SessionResult {
   std::vector<std::map<std::string, double>> ranges;
   std::vector<std::string> launch_names;  // the first pass's
@@ -575,34 +549,19 @@ MetricsResult collect_gpu_metrics(const std::vector<std::string>& metrics,
   MetricsResult result;
   result.cache_control = options.cache_control;
   const bool user_replay = options.cache_control == CacheControl::kAll;
-  std::vector<std::map<std::string, double>> ranges;
-  std::vector<std::string> launch_names;
-  size_t dropped = 0;
-  std::map<std::string, std::string> hw_units;
+  SessionResult session;
   {
-    L2Flusher flusher;
+    L2Flusher flusher;  // its buffer is freed once the session has ended
     if (user_replay)
       if (std::string e = flusher.prepare(); !e.empty()) return unavailable(e);
-    for (const std::vector<std::string>& group : collection_groups(hw)) {
-      SessionResult session;
-      if (std::string e = run_session(*a, group, user_replay, flusher, work, session); !e.empty())
-        return unavailable(e);
-      if (launch_names.empty() && ranges.empty()) {
-        ranges = std::move(session.ranges);
-        launch_names = std::move(session.launch_names);
-      } else if (session.ranges.size() != ranges.size()) {
-        return unavailable("the profiled work gave " + std::to_string(ranges.size()) +
-                           " ranges for the hardware counters but " +
-                           std::to_string(session.ranges.size()) +
-                           " for the instrumented metrics: its launches differ between runs");
-      } else {
-        for (size_t i = 0; i < ranges.size(); ++i) ranges[i].merge(session.ranges[i]);
-      }
-      result.passes += session.passes;
-      dropped = std::max(dropped, session.dropped);
-      hw_units.merge(session.units);
-    }
+    if (std::string e = run_session(*a, hw, user_replay, flusher, work, session); !e.empty())
+      return unavailable(e);
   }
+  const std::vector<std::map<std::string, double>>& ranges = session.ranges;
+  const std::vector<std::string>& launch_names = session.launch_names;
+  std::map<std::string, std::string>& hw_units = session.units;
+  const size_t dropped = session.dropped;
+  result.passes = session.passes;
 
   for (size_t i = 0; i < ranges.size(); ++i) {
     KernelMetrics k;
@@ -657,18 +616,15 @@ ChipMetricCheck check_metrics_for_chip(const std::string& chip,
 #else
   const cupti::Api* a = cupti::api(&check.reason);
   if (!a) return check;
-  // One configuration per collection group, as the collector runs them.
-  for (const std::vector<std::string>& group : collection_groups(hw)) {
-    std::vector<const char*> names;
-    for (const std::string& h : group) names.push_back(h.c_str());
-    HostConfig host;
-    check.reason = build_host_config(*a, chip, nullptr, names, host);
-    destroy_host(*a, host.host);
-    if (!check.reason.empty()) return check;
-    check.passes += host.passes;
-    check.config_image_bytes += host.config.size();
-    check.units.merge(host.units);
-  }
+  std::vector<const char*> names;
+  for (const std::string& h : hw) names.push_back(h.c_str());
+  HostConfig host;
+  check.reason = build_host_config(*a, chip, nullptr, names, host);
+  destroy_host(*a, host.host);
+  if (!check.reason.empty()) return check;
+  check.passes = host.passes;
+  check.config_image_bytes = host.config.size();
+  check.units = std::move(host.units);
   check.ok = true;
   return check;
 #endif

@@ -70,11 +70,6 @@ MetricsResult collect_gpu_metrics(const std::vector<std::string>& metrics,
 
 nlohmann::json to_json(const MetricsResult& r);
 
-// The hardware metrics split into the range-profiler sessions that collect them: the hardware
-// counters (with the duration) first, then the metrics ncu gets by instrumenting the SASS
-// (smsp__sass_*), whose own traffic would otherwise show in the counters of a shared pass.
-std::vector<std::vector<std::string>> collection_groups(const std::vector<std::string>& hw);
-
 // Host-only check (no GPU, no driver): are `metrics` (catalog or raw names, or "paper"/"all")
 // all valid for `chip` (e.g. "GH100"), and in how many passes would they be collected?
 struct ChipMetricCheck {

@@ -14,6 +14,7 @@
 #   profile-bvh      raylab profile --metrics all on cuda-bvh, the paper's workload
 #   bvh-experiments  scripts/bvh-experiments.sh
 #   probe-shared     scripts/probe-shared-metric.sh (what the shared-load counter counts)
+#   probe-l2         scripts/probe-l2-clients.sh (the collector's and ncu's L2 counters by client)
 set -uo pipefail
 cd "$(dirname "$0")/.."
 out=${OUT:-out/device-session}
@@ -50,6 +51,7 @@ run_step() {  # name, directory for its logs
         --height 720 --spp 5 --depth 5 --metrics all --json "$dir/profile-cuda-bvh.json" ;;
     bvh-experiments) ensure_built "$dir" && OUT=$dir RUNS=${RUNS:-3} scripts/bvh-experiments.sh "$bin" ;;
     probe-shared) ensure_built "$dir" && OUT=$dir scripts/probe-shared-metric.sh "$bin" ;;
+    probe-l2) ensure_built "$dir" && OUT=$dir scripts/probe-l2-clients.sh "$bin" ;;
     *) echo "device-session: unknown step '$name'"; return 2 ;;
   esac
 }

@@ -1,9 +1,9 @@
 // The metric catalog and its formula evaluation: host-only, no GPU needed.
 #include <gtest/gtest.h>
 
-#include <limits>
-
 #include <cmath>
+#include <fstream>
+#include <limits>
 #include <set>
 #include <stdexcept>
 
@@ -231,18 +231,6 @@ TEST(MetricsJson, FollowsTheResultsSchema) {
   EXPECT_FALSE(to_json(bad).contains("kernels"));
 }
 
-TEST(MetricCatalog, InstrumentedMetricsAreCollectedApartFromTheCounters) {
-  const auto groups = collection_groups({"dram__bytes_read.sum", "gpu__time_duration.sum",
-                                         "smsp__sass_inst_executed_op_shared_ld.sum",
-                                         "lts__t_sector_hit_rate.pct"});
-  ASSERT_EQ(groups.size(), 2u);
-  EXPECT_EQ(groups[0], (std::vector<std::string>{"dram__bytes_read.sum", "gpu__time_duration.sum",
-                                                 "lts__t_sector_hit_rate.pct"}));
-  EXPECT_EQ(groups[1], std::vector<std::string>{"smsp__sass_inst_executed_op_shared_ld.sum"});
-  EXPECT_EQ(collection_groups({"smsp__cycles_elapsed.avg"}).size(), 1u);
-  EXPECT_TRUE(collection_groups({}).empty());
-}
-
 // The CUPTI host API needs no GPU: every catalog metric must exist on the chips we measure on.
 TEST(MetricCatalog, EveryHardwareMetricIsValidOnHopper) {
 #ifndef RAYLAB_HAVE_CUPTI
@@ -260,6 +248,25 @@ TEST(MetricCatalog, EveryHardwareMetricIsValidOnHopper) {
   ChipMetricCheck bad = check_metrics_for_chip("GH100", {"smsp__no_such_counter.sum"});
   EXPECT_FALSE(bad.ok);
   EXPECT_NE(bad.reason.find("smsp__no_such_counter.sum"), std::string::npos) << bad.reason;
+#endif
+}
+
+// scripts/probe-l2-clients.sh asks the collector and ncu for these raw metrics; a name that
+// GH100 lacks would make the probe's device run fail.
+TEST(MetricCatalog, TheL2ProbesMetricsExistOnHopper) {
+#ifndef RAYLAB_HAVE_CUPTI
+  GTEST_SKIP() << "raylab was built without CUPTI";
+#else
+  std::ifstream in(RAYLAB_SOURCE_DIR "/scripts/probes/l2-client-metrics.txt");
+  ASSERT_TRUE(in) << "scripts/probes/l2-client-metrics.txt missing";
+  std::vector<std::string> names;
+  for (std::string line; std::getline(in, line);)
+    if (!line.empty() && line[0] != '#') names.push_back(line);
+  ASSERT_GE(names.size(), 5u);
+  for (const std::string& n : names) {
+    ChipMetricCheck check = check_metrics_for_chip("GH100", {n});
+    EXPECT_TRUE(check.ok) << n << ": " << check.reason;
+  }
 #endif
 }
 

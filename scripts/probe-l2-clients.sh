@@ -1,0 +1,50 @@
+#!/usr/bin/env bash
+# Why do the collector's DRAM reads and L2 read hit rate differ from ncu's on cuda-fixed? On the
+# H100 at ee9ec93 they read +27-30% DRAM bytes and -6 to -8 points of L2 read hits, in both cache
+# modes, while the duration and every non-L2 metric agree (reports/baselines/
+# metric-validation-h100.md). This collects the same raw L2 counters, split by client (all
+# clients; the TEX unit, i.e. the kernel's own loads; the LTC fabric, i.e. requests from the
+# other L2 partition), with the collector and with ncu, in both cache modes, side by side. If
+# the TEX-unit counts agree and the all-client ones do not, another client explains the gap.
+# Usage: scripts/probe-l2-clients.sh [RAYLAB_BINARY]   (output under $OUT when set)
+# Environment: VARIANTS ("cuda-fixed cuda-iterative").
+set -uo pipefail
+cd "$(dirname "$0")/.."
+bin=${1:-build/gpu/raylab}
+out=${OUT:-out/probe-l2-clients}
+variants=${VARIANTS:-"cuda-fixed cuda-iterative"}
+mkdir -p "$out"
+metrics=$(grep -v '^#' scripts/probes/l2-client-metrics.txt | paste -sd, -)
+settings=(--scene scenes/paper-benchmark.json --width 1280 --height 720 --spp 5 --depth 5)
+for v in $variants; do
+  for mode in none all; do
+    echo "probe-l2-clients: $v, cache control $mode" >&2
+    "$bin" profile "${settings[@]}" --variant "$v" --metrics "$metrics" --cache-control "$mode" \
+      --json "$out/$v.$mode.raylab.json" >"$out/$v.$mode.raylab.txt" 2>&1
+    ncu --metrics "$metrics" --clock-control none --cache-control "$mode" --replay-mode kernel \
+      --csv --print-units base "$bin" profile "${settings[@]}" --variant "$v" --metrics none \
+      >"$out/$v.$mode.ncu.csv" 2>&1
+  done
+done
+/usr/bin/python3 - "$out" $variants <<'PY' | tee "$out/probe-l2-clients.md"
+import json, os, sys
+sys.path.insert(0, "reports")
+from metric_validation import ncu_launches
+out, *variants = sys.argv[1:]
+names = [l.strip() for l in open("scripts/probes/l2-client-metrics.txt") if l.strip() and not l.startswith("#")]
+for v in variants:
+    print(f"## {v}\n\n| metric | raylab none | ncu none | raylab all | ncu all |\n|---|---|---|---|---|")
+    cols = {}
+    for mode in ("none", "all"):
+        try:
+            k = json.load(open(f"{out}/{v}.{mode}.raylab.json"))["metrics"]["kernels"][-1]["values"]
+            cols[("raylab", mode)] = {n: k[n]["value"] for n in k}
+        except (OSError, KeyError, IndexError, ValueError) as e:
+            cols[("raylab", mode)] = {}
+        launches = ncu_launches(open(f"{out}/{v}.{mode}.ncu.csv", errors="replace").read())
+        cols[("ncu", mode)] = launches[-1]["hw"] if launches else {}
+    for n in names:
+        cells = [cols[(tool, mode)].get(n) for mode in ("none", "all") for tool in ("raylab", "ncu")]
+        print(f"| {n} | " + " | ".join("n/a" if c is None else f"{c:.6g}" for c in cells) + " |")
+    print()
+PY
