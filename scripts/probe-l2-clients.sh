@@ -5,7 +5,9 @@
 # metric-validation-h100.md). This collects the same raw L2 counters, split by client (all
 # clients; the TEX unit, i.e. the kernel's own loads; the LTC fabric, i.e. requests from the
 # other L2 partition), with the collector and with ncu, in both cache modes, side by side. If
-# the TEX-unit counts agree and the all-client ones do not, another client explains the gap.
+# the TEX-unit counts agree and the all-client ones do not, another client explains the gap. A
+# third column runs ncu on `raylab render` (one frame, no warm-up): if ncu's own numbers move
+# with what the process did before the kernel, so may ours.
 # Usage: scripts/probe-l2-clients.sh [RAYLAB_BINARY]   (output under $OUT when set)
 # Environment: VARIANTS ("cuda-fixed cuda-iterative").
 set -uo pipefail
@@ -25,6 +27,9 @@ for v in $variants; do
       --csv --print-units base "$bin" profile "${settings[@]}" --variant "$v" --metrics none \
       >"$out/$v.$mode.ncu.csv" 2>&1
   done
+  ncu --metrics "$metrics" --clock-control none --cache-control none --replay-mode kernel \
+    --csv --print-units base "$bin" render "${settings[@]}" --variant "$v" -o "$out/$v.png" \
+    >"$out/$v.render.ncu.csv" 2>&1
 done
 /usr/bin/python3 - "$out" $variants <<'PY' | tee "$out/probe-l2-clients.md"
 import json, os, sys
@@ -33,7 +38,8 @@ from metric_validation import ncu_launches
 out, *variants = sys.argv[1:]
 names = [l.strip() for l in open("scripts/probes/l2-client-metrics.txt") if l.strip() and not l.startswith("#")]
 for v in variants:
-    print(f"## {v}\n\n| metric | raylab none | ncu none | raylab all | ncu all |\n|---|---|---|---|---|")
+    print(f"## {v}\n\n| metric | raylab none | ncu none | raylab all | ncu all | ncu on render |\n"
+          "|---|---|---|---|---|---|")
     cols = {}
     for mode in ("none", "all"):
         try:
@@ -43,8 +49,11 @@ for v in variants:
             cols[("raylab", mode)] = {}
         launches = ncu_launches(open(f"{out}/{v}.{mode}.ncu.csv", errors="replace").read())
         cols[("ncu", mode)] = launches[-1]["hw"] if launches else {}
+    launches = ncu_launches(open(f"{out}/{v}.render.ncu.csv", errors="replace").read())
+    render = launches[-1]["hw"] if launches else {}
     for n in names:
         cells = [cols[(tool, mode)].get(n) for mode in ("none", "all") for tool in ("raylab", "ncu")]
+        cells.append(render.get(n))
         print(f"| {n} | " + " | ".join("n/a" if c is None else f"{c:.6g}" for c in cells) + " |")
     print()
 PY
