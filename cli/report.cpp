@@ -20,7 +20,7 @@ namespace {
 struct ReportOptions {
   std::string results, output_dir, formats = "md,csv,latex,html", baseline_variant;
   std::string stat = "median", time = "wall", error_metric = "rmse";
-  bool no_charts = false;
+  bool no_charts = false, per_point = false;
 };
 
 void check_formats(const std::string& list) {
@@ -63,6 +63,8 @@ const CommandRegistrar kReport{
           ->check(CLI::IsMember({"rmse", "relative_mse"}))
           ->capture_default_str();
       cmd->add_flag("--no-charts", opts->no_charts, "Skip the charts");
+      cmd->add_flag("--per-point", opts->per_point,
+                    "A Table 2 for every point, also those a sweep table covers");
       cmd->callback([opts] {
         check_formats(opts->formats);
         std::vector<std::string> args = {"--format",       opts->formats,     "--stat",
@@ -72,6 +74,7 @@ const CommandRegistrar kReport{
         if (!opts->baseline_variant.empty())
           args.insert(args.end(), {"--baseline-variant", opts->baseline_variant});
         if (opts->no_charts) args.push_back("--no-charts");
+        if (opts->per_point) args.push_back("--per-point");
         args.insert(args.end(), {"--", opts->results});
         throw ExitCode{run_report_script("report.py", args)};
       });

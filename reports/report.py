@@ -57,6 +57,8 @@ def make_parser() -> argparse.ArgumentParser:
     p.add_argument("--error-metric", choices=("rmse", "relative_mse"), default="rmse",
                    help="error axis of the speed-vs-error chart (default: rmse)")
     p.add_argument("--no-charts", action="store_true", help="skip the charts")
+    p.add_argument("--per-point", action="store_true",
+                   help="a Table 2 for every point, also those a sweep table covers")
     return p
 
 
@@ -66,7 +68,7 @@ def run(argv: list[str]) -> int:
         formats = parse_formats(args.format)
         results = raylab_results.load(args.results)
         opts = tables.Options(stat=args.stat, time=args.time,
-                              baseline_variant=args.baseline_variant)
+                              baseline_variant=args.baseline_variant, per_point=args.per_point)
         table_list = tables.build_tables(results, opts)
     except (raylab_results.ResultsError, ValueError) as e:
         print(f"raylab report: error: {e}", file=sys.stderr)

@@ -94,6 +94,9 @@ class Options:
     stat: str = "median"  # or "mean"
     time: str = "wall"  # or "kernel" (kernel time where a record has it, else wall)
     baseline_variant: str | None = None
+    # Table 2 for every point. By default a point that a sweep table covers (its variants at
+    # every value of a swept axis) gets no Table 2 of its own: the sweep table has its times.
+    per_point: bool = False
 
 
 # ---------------------------------------------------------------------------------------------
@@ -297,8 +300,13 @@ def sweep_table(results: Results, group: list[Record], axis: str, opts: Options,
     recs = sorted(group, key=lambda r: (_axis_sort(r.params[axis]), order[r.variant]))
     has_error = any(r.image_error() for r in recs)
     stat = _stat_header(opts)
+    base_name = _baseline(results, opts)
+    # The baseline's time at each value of the axis, for the relative times.
+    base_t = {repr(r.params[axis]): r.time(opts.time).get(opts.stat)
+              for r in recs if r.ok and r.variant == base_name}
     columns = [Column(AXIS_LABEL.get(axis, axis)), Column("Variant", numeric=False),
-               Column(stat), Column("Min \u2013 max"), Column("Rays per second")]
+               Column(stat), Column("Min \u2013 max"), Column("Rays per second"),
+               Column(f"Relative time (vs {base_name})")]
     if has_error:
         columns += [Column("RMSE vs converged"), Column("Relative MSE vs converged")]
     rows, data, notes = [], [], []
@@ -313,10 +321,14 @@ def sweep_table(results: Results, group: list[Record], axis: str, opts: Options,
             d["error"] = r.error
         else:
             t = r.time(opts.time)
-            row += [units.time(t.get(opts.stat)), units.time_range(t.min, t.max),
-                    units.si(r.rays_per_second, "rays/s")]
-            d.update({f"{opts.stat}_ms": t.get(opts.stat), "min_ms": t.min, "max_ms": t.max,
-                      "rays_per_second": r.rays_per_second})
+            value = t.get(opts.stat)
+            base = base_t.get(repr(r.params[axis]))
+            rel = (value / base - 1.0) if base else None
+            row += [units.time(value), units.time_range(t.min, t.max),
+                    units.si(r.rays_per_second, "rays/s"), units.relative(rel)]
+            d.update({f"{opts.stat}_ms": value, "min_ms": t.min, "max_ms": t.max,
+                      "rays_per_second": r.rays_per_second,
+                      "relative_time_pct": None if rel is None else round(rel * 100, 6)})
             if has_error:
                 e = r.image_error() or {}
                 row += [units.sig(e["rmse"]) if e.get("rmse") is not None else units.MISSING,
@@ -357,7 +369,11 @@ def build_tables(results: Results, opts: Options | None = None) -> list[Table]:
     check_options(results, opts)
     tables: list[Table] = []
     keys = varying_keys(results.records)
+    swept = {id(r) for axis in SWEEP_AXES for g in sweep_groups(results.records, axis)
+             for r in g}
     for g in group_points(results.records):
+        if not opts.per_point and all(id(r) in swept for r in g):
+            continue
         s = slug(g[0].params, keys)
         tables.append(table2(results, g, opts, key="table2" + (f"-{s}" if s else "")))
     for g in group_points(results.records):

@@ -57,15 +57,15 @@ def test_report_loads_without_errors_and_has_everything(report_dir, tmp_path):
     assert page.errors == [], page.errors
     assert page.title == "raylab report: sweeps"
     dom = page.dom
-    assert dom["tables"] == 12
-    assert dom["rows"] > 50
+    assert dom["tables"] == 4  # three sweeps and the failed points; no per-point Table 2
+    assert dom["rows"] == 44
     assert dom["charts"] == 4
     assert dom["renders"] == 6  # cpu-omp, cuda-fixed, cuda-iterative, each beside the reference
     assert dom["heatmaps"] == 3
     assert dom["broken"] == []  # every inlined image decoded
     for text in ("NVIDIA H100 80GB HBM3", "7eab528c0ffe", "gpu-node-07"):
         assert text in dom["header"]
-    assert any("Table 2" in c for c in dom["captions"])
+    assert any("against sphere count" in c for c in dom["captions"])
     shot = tmp_path / "report.png"
     shot.write_bytes(page.screenshot)
     assert page.screenshot[:8] == b"\x89PNG\r\n\x1a\n" and len(page.screenshot) > 50_000
@@ -95,6 +95,6 @@ def test_a_missing_image_is_caught(tmp_path):
 
 def test_dump_dom_has_tables_and_chart_images(report_dir):
     dom = headless.dump_dom((report_dir / "report.html").as_uri())
-    assert dom.count('<table class="results"') == 12
+    assert dom.count('<table class="results"') == 4
     assert dom.count('<img class="chart"') == 4
     assert "data:image/png;base64," in dom

@@ -233,8 +233,9 @@ def test_sweep_tables_and_failed_record():
     kinds = [t.kind for t in tl]
     assert {"sweep-spheres", "sweep-depth", "sweep-spp", "failed"} <= set(kinds)
     spheres = next(t for t in tl if t.kind == "sweep-spheres")
-    assert [c.header for c in spheres.columns][:5] == ["Spheres", "Variant", "Median time",
-                                                       "Min \u2013 max", "Rays per second"]
+    assert [c.header for c in spheres.columns][:6] == [
+        "Spheres", "Variant", "Median time", "Min \u2013 max", "Rays per second",
+        "Relative time (vs cpu-omp)"]
     assert [r[0] for r in spheres.rows][:4] == ["100"] * 4
     failed_row = next(r for r in spheres.rows if r[1] == "cuda-shared" and r[0] == "10,000")
     assert failed_row[2] == "failed"
@@ -407,6 +408,17 @@ def test_report_py_default_output_dir(tmp_path):
     assert not (tmp_path / "run-report" / "report.html").exists()
 
 
+def test_report_py_per_point_adds_the_table2_of_swept_points(tmp_path):
+    sweeps = os.path.join(DATA, "sweeps.json")
+    for extra, expected in (([], 0), (["--per-point"], 8)):
+        out = tmp_path / ("per-point" if extra else "default")
+        p = run_report([sweeps, "-o", str(out), "--format", "md", "--no-charts"] + extra)
+        assert p.returncode == 0, p.stderr
+        text = (out / "tables.md").read_text(encoding="utf-8")
+        assert text.count("## Table 2:") == expected
+        assert text.count("## Sweep:") == 3
+
+
 @pytest.mark.parametrize("args", [["--format", "md,pdf"], ["--baseline-variant", "nope"]])
 def test_report_py_bad_options_exit_2(tmp_path, args):
     p = run_report([os.path.join(DATA, "table2.json"), "-o", str(tmp_path)] + args)
@@ -449,6 +461,16 @@ def test_raylab_report_runs_the_script(tmp_path):
 
 
 @needs_bin
+def test_raylab_report_passes_per_point_on(tmp_path):
+    out = tmp_path / "o"
+    p = subprocess.run([RAYLAB_BIN, "report", os.path.join(DATA, "sweeps.json"), "-o", str(out),
+                        "--format", "md", "--no-charts", "--per-point"], capture_output=True,
+                       text=True, timeout=300)
+    assert p.returncode == 0, p.stderr
+    assert (out / "tables.md").read_text(encoding="utf-8").count("## Table 2:") == 8
+
+
+@needs_bin
 @pytest.mark.parametrize("args", [["--format", "pdf"], ["--stat", "mode"], []])
 def test_raylab_report_usage_errors_exit_2(tmp_path, args):
     target = [os.path.join(DATA, "table2.json")] if args else []
@@ -478,7 +500,10 @@ def test_runner_output_reads_and_reports(tmp_path):
     assert len(res.records) == 8 and all(r.ok for r in res.records)
     assert all(r.kernel is None for r in res.records)  # "kernel_ms": [] on the CPU
     kinds = {t.kind for t in tables.build_tables(res)}
-    assert {"table2", "table1", "sweep-spheres", "sweep-spp"} <= kinds
+    # Every point is covered by a sweep table, so no Table 2 unless asked for per point.
+    assert {"table1", "sweep-spheres", "sweep-spp"} <= kinds and "table2" not in kinds
+    per_point = tables.build_tables(res, tables.Options(per_point=True))
+    assert sum(t.kind == "table2" for t in per_point) == 4
     t1 = next(t for t in tables.build_tables(res) if t.kind == "table1")
     assert "cpu_time_ms" in [r[0] for r in t1.rows]
     p = run_report([RUNNER, "-o", str(tmp_path / "o"), "--format", "html,md"])
