@@ -10,6 +10,10 @@
 # Writes a Markdown table to $OUT/metric-validation.md when $OUT is set, else to
 # reports/baselines/metric-validation.md; exits 1 past a tolerance, 2 when it cannot run.
 #
+# With $OUT set, every run's files also go to $OUT/raw. Runs of different VARIANTS (one device
+# call each) make one report when their raw/ folders are merged into one folder D:
+#   /usr/bin/python3 reports/metric_validation.py --work D --report R.md VARIANT...
+#
 # Usage: scripts/validate-metrics.sh [RAYLAB_BINARY]
 # Environment: NCU (ncu), SCENE (scenes/paper-benchmark.json; generated with the paper's
 # generator when missing), WIDTH HEIGHT SPP DEPTH (1280 720 5 5, the paper's settings),
