@@ -5,6 +5,7 @@
 
 #include "experiments/spec.h"
 #include "experiments/sweep.h"
+#include "profiling/metrics_collector.h"
 
 namespace raylab {
 namespace {
@@ -71,6 +72,16 @@ TEST(ExperimentSpec, ExpandsTheCartesianProduct) {
   EXPECT_EQ(params["spheres"], 10);
   EXPECT_EQ(params["width"], 32);
   EXPECT_FALSE(params.contains("threads"));
+}
+
+TEST(ExperimentSpec, MetricsWithFlushedCaches) {
+  ExperimentSpec spec = parse_spec(R"({"name": "m", "scenes": {"generator": "paper-random",
+    "spheres": 10}, "axes": {"variant": "cuda-fixed"}, "metrics": "paper",
+    "metrics_cache_control": "all"})",
+                                   "m.json");
+  EXPECT_EQ(spec.metrics_cache_control, "all");
+  EXPECT_EQ(parse_cache_control(spec.metrics_cache_control), CacheControl::kAll);
+  EXPECT_FALSE(spec.metrics.empty());
 }
 
 TEST(ExperimentSpec, ExcludeAndOnlyFilters) {
