@@ -244,8 +244,7 @@ void run_gpu(const ProfileOptions& o, const VariantInfo& info, Renderer& rendere
       "%s on %s, %ux%u, %u spp, depth %u: %zu kernel launches, %d passes (%s replay, cache "
       "control %s), metrics pass %.1f ms\n",
       info.name.c_str(), o.scene_file.c_str(), image.width, image.height, o.settings.spp,
-      o.settings.max_depth, result.kernels.size(), result.passes,
-      result.cache_control == CacheControl::kAll ? "user" : "kernel",
+      o.settings.max_depth, result.kernels.size(), result.passes, replay_name(result.cache_control),
       to_string(result.cache_control), result.collection_ms);
   if (!result.reason.empty()) std::printf("note: %s\n", result.reason.c_str());
   // One table per kernel (launches of the same kernel aggregated), then the whole frame.

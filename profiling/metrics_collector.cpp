@@ -507,6 +507,10 @@ const char* to_string(CacheControl c) {
   return c == CacheControl::kAll ? "all" : "none";
 }
 
+const char* replay_name(CacheControl c) {
+  return c == CacheControl::kAll ? "user" : "kernel";
+}
+
 CacheControl parse_cache_control(const std::string& text) {
   if (text == "none") return CacheControl::kNone;
   if (text == "all") return CacheControl::kAll;
@@ -677,7 +681,7 @@ nlohmann::json to_json(const MetricsResult& r) {
   if (!r.reason.empty()) j["reason"] = r.reason;
   if (r.status == "ok") {
     j["cache_control"] = to_string(r.cache_control);
-    j["replay"] = r.cache_control == CacheControl::kAll ? "user" : "kernel";
+    j["replay"] = replay_name(r.cache_control);
     j["passes"] = r.passes;
     j["collection_ms"] = r.collection_ms;
     nlohmann::json kernels = nlohmann::json::array();

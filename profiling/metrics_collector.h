@@ -41,6 +41,8 @@ enum class CacheControl {
   kAll,
 };
 const char* to_string(CacheControl c);
+// The CUPTI replay mode a cache control runs in: "kernel" or "user".
+const char* replay_name(CacheControl c);
 // "none" or "all"; anything else throws std::invalid_argument naming the accepted values.
 CacheControl parse_cache_control(const std::string& text);
 

@@ -31,7 +31,7 @@ done 2>&1 | tee "$out/probe-metrics.txt"
 if command -v cuobjdump >/dev/null; then
   cuobjdump -sass "$bin" >"$out/raylab.sass" 2>/dev/null
   cuobjdump -sass "$probe" >>"$out/raylab.sass" 2>/dev/null
-  python3 - "$out/raylab.sass" <<'PY' | tee "$out/sass-load-counts.txt"
+  /usr/bin/python3 - "$out/raylab.sass" <<'PY' | tee "$out/sass-load-counts.txt"
 import re, sys, collections
 fn, counts = None, collections.OrderedDict()
 for line in open(sys.argv[1], errors="replace"):

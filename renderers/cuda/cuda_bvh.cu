@@ -95,18 +95,16 @@ Kernel kernel_with_stack(bool lbvh_tree) {
   return lbvh_tree ? render_bvh<Features, 0, kLbvhStackSize> : render_bvh<Features, 0>;
 }
 
-// The smallest compiled feature set that covers `features` (into *chosen), and its kernel.
+// The kernel compiled for `set`, one of kSpecialisedFeatureSets (specialised_feature_set
+// chooses it, as cpu-bvh's tracer is chosen).
 template <size_t I = 0>
-Kernel kernel_for(uint32_t features, bool lbvh_tree, uint32_t* chosen) {
+Kernel kernel_for(uint32_t set, bool lbvh_tree) {
   if constexpr (I == std::size(kSpecialisedFeatureSets)) {
-    *chosen = kAllFeatures;
     return kernel_with_stack<kAllFeatures>(lbvh_tree);
   } else {
-    if (covers(kSpecialisedFeatureSets[I], features)) {
-      *chosen = kSpecialisedFeatureSets[I];
+    if (set == kSpecialisedFeatureSets[I])
       return kernel_with_stack<kSpecialisedFeatureSets[I]>(lbvh_tree);
-    }
-    return kernel_for<I + 1>(features, lbvh_tree, chosen);
+    return kernel_for<I + 1>(set, lbvh_tree);
   }
 }
 
@@ -160,9 +158,8 @@ class CudaBvh final : public CudaRenderer {
     }
     view_.upload(std::vector<SceneView>{view});
 
-    kernel_set_ = kAllFeatures;
-    kernel_ = specialise_ ? kernel_for(scene.features(), gpu_build_, &kernel_set_)
-                          : kernel_with_stack<kAllFeatures>(gpu_build_);
+    kernel_set_ = specialise_ ? specialised_feature_set(scene.features()) : kAllFeatures;
+    kernel_ = kernel_for(kernel_set_, gpu_build_);
     kernel_name_ = describe_kernel(kernel_set_);
     if (gpu_build_) kernel_name_ += " lbvh stack";
     // Experiment knobs (docs/fast-variants.md records what they measured).

@@ -107,20 +107,20 @@ Bvh build_lbvh(const Scene& scene, LbvhBuildInfo* info) {
     centre[k] = {0.5f * box_lo[k].x + 0.5f * box_hi[k].x, 0.5f * box_lo[k].y + 0.5f * box_hi[k].y,
                  0.5f * box_lo[k].z + 0.5f * box_hi[k].z};
   }
-  Vec3f lo = centre[0], hi = centre[0];
-  for (const Vec3f& c : centre) {
+  const auto grow = [](Vec3f& lo, Vec3f& hi, const Vec3f& c) {
     lo = {std::min(lo.x, c.x), std::min(lo.y, c.y), std::min(lo.z, c.z)};
     hi = {std::max(hi.x, c.x), std::max(hi.y, c.y), std::max(hi.z, c.z)};
-  }
+  };
+  Vec3f lo = centre[0], hi = centre[0];
+  for (const Vec3f& c : centre) grow(lo, hi, c);
   // The grid over the centres of all but the large primitives (lbvh.h), if any are left.
   const float threshold = lbvh_large_threshold(lo, hi);
+  std::vector<uint8_t> large(n);
   {
     Vec3f grid_lo(INFINITY, INFINITY, INFINITY), grid_hi(-INFINITY, -INFINITY, -INFINITY);
     for (uint32_t k = 0; k < n; ++k) {
-      if (lbvh_extent(box_lo[k], box_hi[k]) > threshold) continue;
-      const Vec3f& c = centre[k];
-      grid_lo = {std::min(grid_lo.x, c.x), std::min(grid_lo.y, c.y), std::min(grid_lo.z, c.z)};
-      grid_hi = {std::max(grid_hi.x, c.x), std::max(grid_hi.y, c.y), std::max(grid_hi.z, c.z)};
+      large[k] = lbvh_extent(box_lo[k], box_hi[k]) > threshold;
+      if (!large[k]) grow(grid_lo, grid_hi, centre[k]);
     }
     if (grid_lo.x <= grid_hi.x) {
       lo = grid_lo;
@@ -133,8 +133,7 @@ Bvh build_lbvh(const Scene& scene, LbvhBuildInfo* info) {
 #pragma omp parallel for schedule(static)
   for (int64_t i = 0; i < int64_t(n); ++i)
     keys[size_t(i)] =
-        (uint64_t(lbvh_key(lbvh_morton30(centre[size_t(i)], lo, scale),
-                           lbvh_extent(box_lo[size_t(i)], box_hi[size_t(i)]) > threshold))
+        (uint64_t(lbvh_key(lbvh_morton30(centre[size_t(i)], lo, scale), large[size_t(i)] != 0))
          << 32) |
         uint64_t(i);
   stats.boxes_ms = ms_since(t);
