@@ -15,6 +15,7 @@
 #   bvh-experiments  scripts/bvh-experiments.sh
 #   probe-shared     scripts/probe-shared-metric.sh (what the shared-load counter counts)
 #   probe-l2         scripts/probe-l2-clients.sh (the collector's and ncu's L2 counters by client)
+#   probe-layout     scripts/probe-l2-layout.sh (those counters under other memory layouts)
 set -uo pipefail
 cd "$(dirname "$0")/.."
 out=${OUT:-out/device-session}
@@ -52,6 +53,7 @@ run_step() {  # name, directory for its logs
     bvh-experiments) ensure_built "$dir" && OUT=$dir RUNS=${RUNS:-3} scripts/bvh-experiments.sh "$bin" ;;
     probe-shared) ensure_built "$dir" && OUT=$dir scripts/probe-shared-metric.sh "$bin" ;;
     probe-l2) ensure_built "$dir" && OUT=$dir scripts/probe-l2-clients.sh "$bin" ;;
+    probe-layout) ensure_built "$dir" && OUT=$dir scripts/probe-l2-layout.sh "$bin" ;;
     *) echo "device-session: unknown step '$name'"; return 2 ;;
   esac
 }

@@ -251,21 +251,23 @@ TEST(MetricCatalog, EveryHardwareMetricIsValidOnHopper) {
 #endif
 }
 
-// scripts/probe-l2-clients.sh asks the collector and ncu for these raw metrics; a name that
-// GH100 lacks would make the probe's device run fail.
-TEST(MetricCatalog, TheL2ProbesMetricsExistOnHopper) {
+// The probe scripts hand their metric lists to both raylab and ncu on the device; a name that
+// GH100 does not have would waste a device call, so it fails here.
+TEST(MetricCatalog, TheProbeScriptsMetricsExistOnHopper) {
 #ifndef RAYLAB_HAVE_CUPTI
   GTEST_SKIP() << "raylab was built without CUPTI";
 #else
-  std::ifstream in(RAYLAB_SOURCE_DIR "/scripts/probes/l2-client-metrics.txt");
-  ASSERT_TRUE(in) << "scripts/probes/l2-client-metrics.txt missing";
-  std::vector<std::string> names;
-  for (std::string line; std::getline(in, line);)
-    if (!line.empty() && line[0] != '#') names.push_back(line);
-  ASSERT_GE(names.size(), 5u);
-  for (const std::string& n : names) {
-    ChipMetricCheck check = check_metrics_for_chip("GH100", {n});
-    EXPECT_TRUE(check.ok) << n << ": " << check.reason;
+  for (const char* list : {"l2-client-metrics.txt", "l2-layout-metrics.txt"}) {
+    std::ifstream in(std::string(RAYLAB_SOURCE_DIR "/scripts/probes/") + list);
+    ASSERT_TRUE(in) << "scripts/probes/" << list << " missing";
+    std::vector<std::string> names;
+    for (std::string line; std::getline(in, line);)
+      if (!line.empty() && line[0] != '#') names.push_back(line);
+    ASSERT_GE(names.size(), 5u) << list;
+    for (const std::string& n : names) {
+      ChipMetricCheck check = check_metrics_for_chip("GH100", {n});
+      EXPECT_TRUE(check.ok) << list << ": " << n << ": " << check.reason;
+    }
   }
 #endif
 }
