@@ -16,6 +16,8 @@
 #   probe-shared     scripts/probe-shared-metric.sh (what the shared-load counter counts)
 #   probe-l2         scripts/probe-l2-clients.sh (the collector's and ncu's L2 counters by client)
 #   probe-layout     scripts/probe-l2-layout.sh (those counters under other memory layouts)
+#   probe-placement  scripts/probe-l2-placement.sh (the same with device memory padded; the
+#                    collector inside an idle ncu)
 set -uo pipefail
 cd "$(dirname "$0")/.."
 out=${OUT:-out/device-session}
@@ -54,6 +56,7 @@ run_step() {  # name, directory for its logs
     probe-shared) ensure_built "$dir" && OUT=$dir scripts/probe-shared-metric.sh "$bin" ;;
     probe-l2) ensure_built "$dir" && OUT=$dir scripts/probe-l2-clients.sh "$bin" ;;
     probe-layout) ensure_built "$dir" && OUT=$dir scripts/probe-l2-layout.sh "$bin" ;;
+    probe-placement) ensure_built "$dir" && OUT=$dir scripts/probe-l2-placement.sh "$bin" ;;
     *) echo "device-session: unknown step '$name'"; return 2 ;;
   esac
 }

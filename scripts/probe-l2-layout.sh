@@ -34,41 +34,5 @@ for v in $variants; do
       --variant "$v" --metrics none >"$out/$v.$name.ncu.csv" 2>&1
   done
 done
-/usr/bin/python3 - "$out" "$variants" "${layouts[@]%%=*}" <<'PY' | tee "$out/probe-l2-layout.md"
-import json, sys
-sys.path.insert(0, "reports")
-from metric_validation import ncu_launches
-out, variants, *layouts = sys.argv[1:]
-names = [l.strip() for l in open("scripts/probes/l2-layout-metrics.txt")
-         if l.strip() and not l.startswith("#")]
-def derived(c):
-    """The two hit rates the question is about, in percent."""
-    try:
-        c["L1 local load hit %"] = 100 * c["l1tex__t_sectors_pipe_lsu_mem_local_op_ld_lookup_hit.sum"] \
-            / c["l1tex__t_sectors_pipe_lsu_mem_local_op_ld.sum"]
-        c["L2 TEX read hit %"] = 100 * c["lts__t_sectors_srcunit_tex_op_read_lookup_hit.sum"] \
-            / c["lts__t_sectors_srcunit_tex_op_read.sum"]
-    except (KeyError, ZeroDivisionError):
-        pass
-    return c
-for v in variants.split():
-    cols = {}
-    for name in layouts:
-        try:
-            k = json.load(open(f"{out}/{v}.{name}.raylab.json"))["metrics"]["kernels"][-1]["values"]
-            cols[("raylab", name)] = derived({n: k[n]["value"] for n in k})
-        except (OSError, KeyError, IndexError, ValueError):
-            cols[("raylab", name)] = {}
-        try:
-            launches = ncu_launches(open(f"{out}/{v}.{name}.ncu.csv", errors="replace").read())
-        except OSError:
-            launches = []
-        cols[("ncu", name)] = derived(dict(launches[-1]["hw"])) if launches else {}
-    keys = [(t, n) for n in layouts for t in ("raylab", "ncu")]
-    print(f"## {v}\n\n| metric | " + " | ".join(f"{t} {n}" for t, n in keys) + " |")
-    print("|---" * (len(keys) + 1) + "|")
-    for m in names + ["L1 local load hit %", "L2 TEX read hit %"]:
-        cells = [cols[k].get(m) for k in keys]
-        print(f"| {m} | " + " | ".join("n/a" if c is None else f"{c:.6g}" for c in cells) + " |")
-    print()
-PY
+/usr/bin/python3 scripts/probes/counter_table.py "$out" scripts/probes/l2-layout-metrics.txt \
+  "$variants" "${layouts[@]%%=*}" | tee "$out/probe-l2-layout.md"

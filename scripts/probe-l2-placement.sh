@@ -1,0 +1,50 @@
+#!/usr/bin/env bash
+# Does where the process's device memory lies decide the L2 and DRAM counts that separate the
+# collector from ncu? probe-l2-layout.sh (H100, 9a33855) changed cuda-fixed's device stack size
+# and moved ncu's own DRAM reads by up to 13% and its L2 TEX reads by 52%, past the tools' gap,
+# with every instruction and local-memory count unchanged; cuda-iterative, whose stack size that
+# probe could not change, kept a 2-point gap. Here nothing about the kernel changes: a preloaded
+# library (probes/device_pad.cpp) takes RAYLAB_PROBE_PAD_MB of device memory before main(), so
+# every later allocation moves. Each pad runs under both tools. Last, the collector runs inside
+# a process that ncu has injected but profiles nothing of ("in-ncu"): ncu's own allocations are
+# there, as when ncu measures. If the collector then reads ncu's numbers, the tools agree and the
+# gap was the memory layout that ncu's presence makes.
+# Usage: scripts/probe-l2-placement.sh [RAYLAB_BINARY]   (output under $OUT when set)
+# Environment: VARIANTS ("cuda-fixed cuda-iterative"), PADS_MB ("0 64 512 4096").
+set -uo pipefail
+cd "$(dirname "$0")/.."
+bin=$(realpath "${1:-build/gpu/raylab}")
+out=${OUT:-out/probe-l2-placement}
+variants=${VARIANTS:-"cuda-fixed cuda-iterative"}
+pads=${PADS_MB:-"0 64 512 4096"}
+mkdir -p "$out"
+pad_lib=$(realpath "$out")/device_pad.so
+cuda_home=${CUDA_HOME:-/usr/local/cuda}
+g++ -O2 -shared -fPIC -I"$cuda_home/include" -o "$pad_lib" scripts/probes/device_pad.cpp \
+  -L"$cuda_home/lib64/stubs" -lcuda || exit 1
+metrics=$(grep -v '^#' scripts/probes/l2-layout-metrics.txt | paste -sd, -)
+settings=(--scene scenes/paper-benchmark.json --width 1280 --height 720 --spp 5 --depth 5)
+ncu_args=(--clock-control none --cache-control none --replay-mode kernel)
+# The pad goes to raylab only: ncu's front end must not load it, and ncu's own injection library
+# is already in LD_PRELOAD when the target starts, so the pad is appended to it there.
+with_pad=(sh -c 'LD_PRELOAD="${LD_PRELOAD:+$LD_PRELOAD:}$PAD_LIB" exec "$@"' sh)
+export PAD_LIB=$pad_lib
+conditions=()
+for mb in $pads; do conditions+=("pad$mb"); done
+for v in $variants; do
+  for mb in $pads; do
+    echo "probe-l2-placement: $v, pad $mb MiB" >&2
+    export RAYLAB_PROBE_PAD_MB=$mb
+    "${with_pad[@]}" "$bin" profile "${settings[@]}" --variant "$v" --metrics "$metrics" \
+      --json "$out/$v.pad$mb.raylab.json" >"$out/$v.pad$mb.raylab.txt" 2>&1
+    ncu --metrics "$metrics" "${ncu_args[@]}" --csv --print-units base "${with_pad[@]}" \
+      "$bin" profile "${settings[@]}" --variant "$v" --metrics none >"$out/$v.pad$mb.ncu.csv" 2>&1
+  done
+  unset RAYLAB_PROBE_PAD_MB
+  echo "probe-l2-placement: $v, collector inside an idle ncu" >&2
+  ncu "${ncu_args[@]}" --kernel-name regex:'^raylab_probe_no_such_kernel$' \
+    "$bin" profile "${settings[@]}" --variant "$v" --metrics "$metrics" \
+    --json "$out/$v.in-ncu.raylab.json" >"$out/$v.in-ncu.raylab.txt" 2>&1
+done
+/usr/bin/python3 scripts/probes/counter_table.py "$out" scripts/probes/l2-layout-metrics.txt \
+  "$variants" "${conditions[@]}" in-ncu | tee "$out/probe-l2-placement.md"
