@@ -5,6 +5,7 @@
 #include <cmath>
 #include <cstdio>
 #include <fstream>
+#include <functional>
 #include <iostream>
 #include <limits>
 #include <map>
@@ -14,6 +15,8 @@
 
 #include "cli/command.h"
 #include "profiling/activity_trace.h"
+#include "profiling/calibration.h"
+#include "profiling/gpu_devices.h"
 #include "profiling/metric_catalog.h"
 #include "profiling/metrics_collector.h"
 #include "profiling/nvtx.h"
@@ -31,6 +34,7 @@ struct ProfileOptions {
   std::string cache_control = "none";
   std::string json_file;
   bool list_metrics = false;
+  bool calibration = false;  // the calibration kernels instead of a variant's frame
   int timing_runs = 0;  // pairs of runs without and with the Activity API, to show its overhead
 };
 
@@ -141,17 +145,27 @@ void run_cpu(const ProfileOptions& o, const VariantInfo& info, Renderer& rendere
   doc["cpu"] = to_json(c);
 }
 
-void run_gpu(const ProfileOptions& o, const VariantInfo& info, Renderer& renderer,
-             nlohmann::json& doc) {
-  // "none": just render (warm-up + one frame), e.g. under ncu, which must not meet our CUPTI.
+// What a GPU profile runs: one frame of a variant, or the calibration kernels.
+struct GpuWork {
+  std::string name;  // the variant, or "calibration"
+  // "on scenes/a.json, 1280x720, 5 spp, depth 5": asked once the work has run (a frame's size
+  // is the scene camera's unless given).
+  std::function<std::string()> summary;
+  std::function<RenderStats()> run;
+  std::vector<std::string> extra_metrics;  // collected besides --metrics (the calibration's)
+};
+
+void run_gpu(const ProfileOptions& o, const GpuWork& work, nlohmann::json& doc,
+             MetricsResult& result) {
+  // "none": just run (warm-up + one frame), e.g. under ncu, which must not meet our CUPTI.
   const bool no_metrics = o.metrics == "none";
-  const std::vector<std::string> metrics =
+  std::vector<std::string> metrics =
       no_metrics ? std::vector<std::string>{} : expand_metric_list(o.metrics);
-  Image image;
-  {
-    // Warm-up: module load and first-touch costs stay out of the traced run.
-    renderer.render(image);
-  }
+  if (!no_metrics)
+    for (const std::string& m : work.extra_metrics)
+      if (std::find(metrics.begin(), metrics.end(), m) == metrics.end()) metrics.push_back(m);
+  // Warm-up: module load and first-touch costs stay out of the traced run.
+  work.run();
   if (o.timing_runs > 0) {
     // Blocks of runs without and with the Activity API, alternating so that drift in clocks or
     // temperature falls on both. Each traced block enables the trace, renders once untimed
@@ -163,15 +177,15 @@ void run_gpu(const ProfileOptions& o, const VariantInfo& info, Renderer& rendere
     for (int done = 0; done < o.timing_runs;) {
       const int runs = std::min(kBlock, o.timing_runs - done);
       for (int i = 0; i < runs; ++i) {
-        RenderStats plain = renderer.render(image);
+        RenderStats plain = work.run();
         plain_ms.push_back(plain.render_ms);
         if (plain.kernel_ms >= 0) plain_kernel_ms.push_back(plain.kernel_ms);
       }
       ActivityTrace trace;
       if (!trace.available()) reason = trace.reason();
-      renderer.render(image);
+      work.run();
       for (int i = 0; i < runs; ++i) {
-        RenderStats traced = renderer.render(image);
+        RenderStats traced = work.run();
         traced_ms.push_back(traced.render_ms);
         if (traced.kernel_ms >= 0) traced_kernel_ms.push_back(traced.kernel_ms);
       }
@@ -193,11 +207,11 @@ void run_gpu(const ProfileOptions& o, const VariantInfo& info, Renderer& rendere
                 p, t, p > 0 ? (t - p) / p * 100 : 0.0);
   }
   if (no_metrics) {
-    RenderStats stats = renderer.render(image);
+    RenderStats stats = work.run();
     doc["render_ms"] = stats.render_ms;
     if (stats.kernel_ms >= 0) doc["kernel_ms"] = stats.kernel_ms;
-    std::printf("%s: rendered %ux%u in %.3f ms (no metrics asked for)\n", info.name.c_str(),
-                image.width, image.height, stats.render_ms);
+    std::printf("%s %s: ran in %.3f ms (no metrics asked for)\n", work.name.c_str(),
+                work.summary().c_str(), stats.render_ms);
     return;
   }
   // Timed run under the Activity API only; the metrics pass below replays kernels, so its
@@ -206,7 +220,7 @@ void run_gpu(const ProfileOptions& o, const VariantInfo& info, Renderer& rendere
   std::string trace_reason;
   {
     ActivityTrace trace;
-    RenderStats stats = renderer.render(image);
+    RenderStats stats = work.run();
     doc["render_ms"] = stats.render_ms;
     if (stats.kernel_ms >= 0) doc["kernel_ms"] = stats.kernel_ms;
     if (trace.available()) {
@@ -227,12 +241,10 @@ void run_gpu(const ProfileOptions& o, const VariantInfo& info, Renderer& rendere
   doc["kernels_timed"] = timed;
   if (!trace_reason.empty()) doc["trace_reason"] = trace_reason;
 
-  MetricsResult result;
   {
     NvtxRange range(nvtx_names::kMetricsPass);
-    Image scratch;
-    result = collect_gpu_metrics(metrics, [&] { renderer.render(scratch); },
-                                 {parse_cache_control(o.cache_control)});
+    result =
+        collect_gpu_metrics(metrics, [&] { work.run(); }, {parse_cache_control(o.cache_control)});
   }
   doc["metrics"] = to_json(result);
   if (result.status != "ok") {
@@ -241,11 +253,10 @@ void run_gpu(const ProfileOptions& o, const VariantInfo& info, Renderer& rendere
   }
 
   std::printf(
-      "%s on %s, %ux%u, %u spp, depth %u: %zu kernel launches, %d passes (%s replay, cache "
-      "control %s), metrics pass %.1f ms\n",
-      info.name.c_str(), o.scene_file.c_str(), image.width, image.height, o.settings.spp,
-      o.settings.max_depth, result.kernels.size(), result.passes, replay_name(result.cache_control),
-      to_string(result.cache_control), result.collection_ms);
+      "%s %s: %zu kernel launches, %d passes (%s replay, cache control %s), metrics pass %.1f "
+      "ms\n",
+      work.name.c_str(), work.summary().c_str(), result.kernels.size(), result.passes,
+      replay_name(result.cache_control), to_string(result.cache_control), result.collection_ms);
   if (!result.reason.empty()) std::printf("note: %s\n", result.reason.c_str());
   // One table per kernel (launches of the same kernel aggregated), then the whole frame.
   std::vector<std::string> kernel_order;
@@ -272,6 +283,61 @@ void run_gpu(const ProfileOptions& o, const VariantInfo& info, Renderer& rendere
   if (!trace_reason.empty()) std::printf("\nkernel times unavailable: %s\n", trace_reason.c_str());
 }
 
+void run_calibration(const ProfileOptions& o) {
+  if (GpuInventory gpus = query_gpus(); gpus.devices.empty())
+    throw std::runtime_error("--calibration needs a GPU: " + gpus.reason_none);
+  CalibrationWork calibration;
+  if (std::string reason = calibration.prepare(); !reason.empty()) throw std::runtime_error(reason);
+  nlohmann::json expected = nlohmann::json::array();
+  for (const CalibrationExpectation& e : calibration.expectations())
+    expected.push_back({{"kernel", e.kernel},
+                        {"bytes_read", e.bytes_read},
+                        {"l2_read_sectors", e.l2_read_sectors},
+                        {"distinct_bytes", e.distinct_bytes},
+                        {"min_l2_read_hit_pct", e.min_l2_read_hit_pct},
+                        {"max_l2_read_hit_pct", e.max_l2_read_hit_pct}});
+  nlohmann::json doc = {
+      {"schema", "raylab-profile"},
+      {"schema_version", 1},
+      {"variant", "calibration"},
+      {"device", "cuda"},
+      {"calibration", {{"expected", expected}, {"counters", calibration_counters()}}}};
+  const GpuWork work{
+      "calibration",
+      [] { return std::string("(a streaming read 8x L2, a quarter-L2 buffer read 16x)"); },
+      [&] { return calibration.run(); }, calibration_counters()};
+  MetricsResult result;
+  {
+    NvtxRange range(nvtx_names::kCalibration);
+    run_gpu(o, work, doc, result);
+  }
+  if (o.metrics == "none") {
+    if (!o.json_file.empty()) write_json(o.json_file, doc);
+    return;
+  }
+  const std::vector<CalibrationCheck> checks =
+      check_calibration(calibration.expectations(), result);
+  nlohmann::json rows = nlohmann::json::array();
+  int failed = 0;
+  std::printf("\ncalibration: the collector's counters against the kernels' own arithmetic\n");
+  for (const CalibrationCheck& c : checks) {
+    failed += !c.ok;
+    rows.push_back({{"kernel", c.kernel},
+                    {"quantity", c.quantity},
+                    {"measured", std::isfinite(c.measured) ? nlohmann::json(c.measured) : nullptr},
+                    {"low", c.low},
+                    {"high", c.high},
+                    {"ok", c.ok}});
+    std::printf("  %-22s %-20s %14.6g  in [%.6g, %.6g]  %s\n", c.kernel.c_str(), c.quantity.c_str(),
+                c.measured, c.low, c.high, c.ok ? "ok" : "FAILED");
+  }
+  doc["calibration"]["checks"] = rows;
+  if (!o.json_file.empty()) write_json(o.json_file, doc);
+  if (failed)
+    throw std::runtime_error("calibration: " + std::to_string(failed) + " of " +
+                             std::to_string(checks.size()) + " checks failed (table above)");
+}
+
 void run_profile(const ProfileOptions& o, bool metrics_given) {
   if (o.list_metrics) {
     list_metrics();
@@ -291,7 +357,22 @@ void run_profile(const ProfileOptions& o, bool metrics_given) {
     }
     return;
   }
-  if (o.scene_file.empty()) throw UsageError("--scene FILE is required (or --list-metrics)");
+  if (o.calibration) {
+    if (!o.scene_file.empty() || !o.variant.empty())
+      throw UsageError("--calibration runs its own kernels: it takes no --scene or --variant");
+    if (o.metrics != "none") {
+      try {
+        expand_metric_list(o.metrics);
+      } catch (const std::invalid_argument& e) {
+        throw UsageError(e.what());
+      }
+    }
+    run_calibration(o);
+    std::fflush(stdout);
+    return;
+  }
+  if (o.scene_file.empty())
+    throw UsageError("--scene FILE is required (or --list-metrics, or --calibration)");
   if (o.variant.empty()) throw UsageError("--variant NAME is required (see raylab info)");
   const VariantInfo* info = Registry::instance().find(o.variant);
   if (!info) {
@@ -339,7 +420,18 @@ void run_profile(const ProfileOptions& o, bool metrics_given) {
                           {"settings", settings_json(o.settings)}};
     if (cuda) {
       doc["device"] = "cuda";
-      run_gpu(o, *info, *renderer, doc);
+      Image image;
+      const GpuWork work{o.variant,
+                         [&] {
+                           return "on " + o.scene_file + ", " + std::to_string(image.width) + "x" +
+                                  std::to_string(image.height) + ", " +
+                                  std::to_string(o.settings.spp) + " spp, depth " +
+                                  std::to_string(o.settings.max_depth);
+                         },
+                         [&] { return renderer->render(image); },
+                         {}};
+      MetricsResult result;
+      run_gpu(o, work, doc, result);
     } else {
       run_cpu(o, *info, *renderer, doc);
     }
@@ -375,6 +467,9 @@ const CommandRegistrar kProfile{
       cmd->add_option("--json", o->json_file, "Also write the results as JSON to FILE");
       cmd->add_flag("--list-metrics", o->list_metrics,
                     "Print the metric catalog and exit (with --json FILE: also as JSON)");
+      cmd->add_flag("--calibration", o->calibration,
+                    "GPU: profile two kernels of known L2 and DRAM traffic instead of a variant "
+                    "and check the collector's counts against it (exit 1 when one is off)");
       cmd->add_option("--timing-runs", o->timing_runs,
                       "GPU: N renders without and N with the Activity API, to show its overhead");
       cmd->callback([o, metrics_opt] { run_profile(*o, metrics_opt->count() > 0); });

@@ -31,6 +31,7 @@ inline constexpr const char* kUpload = "upload";             // host -> device c
 inline constexpr const char* kRender = "render";             // Renderer::render: the timed frame
 inline constexpr const char* kDownload = "download";         // device -> host copies of the image
 inline constexpr const char* kMetricsPass = "metrics pass";  // replayed, never timed
+inline constexpr const char* kCalibration = "calibration";   // raylab profile --calibration
 }  // namespace nvtx_names
 
 // "point cuda-fixed spheres=1000 spp=5": the range around one experiment point.

@@ -140,6 +140,31 @@ def read(path):
         return f.read()
 
 
+def calibration_rows(raylab, ncu_launch_list, mode):
+    """The calibration's checks (raylab profile --calibration) with ncu's reading of the same
+    counters beside raylab's: [(kernel, quantity, low, high, ours, ok, theirs, ncu_ok)]."""
+    checks = raylab.get("calibration", {}).get("checks", [])
+    kernels = raylab.get("metrics", {}).get("kernels", [])
+    launches = ncu_launch_list[len(ncu_launch_list) - len(kernels):] if kernels else []
+    by_kernel = {}
+    for k, launch in zip(kernels, launches):
+        hw = launch["hw"]
+        sectors = hw.get("lts__t_sectors_srcunit_tex_op_read.sum", math.nan)
+        hits = hw.get("lts__t_sectors_srcunit_tex_op_read_lookup_hit.sum", math.nan)
+        by_kernel[k["name"]] = {
+            "L2 TEX read sectors": sectors,
+            "L2 TEX read hit %": 100 * hits / sectors if sectors else math.nan,
+            "DRAM bytes read": hw.get("dram__bytes_read.sum", math.nan)}
+    rows = []
+    for c in checks:
+        theirs = next((q[c["quantity"]] for name, q in by_kernel.items() if c["kernel"] in name),
+                      math.nan)
+        ours = math.nan if c["measured"] is None else float(c["measured"])
+        rows.append((c["kernel"], c["quantity"], c["low"], c["high"], ours, c["ok"], theirs,
+                     c["low"] <= theirs <= c["high"]))
+    return rows
+
+
 def build_report(work, catalog, variants, header):
     out = ["# Metric validation: raylab's CUPTI collector against Nsight Compute", "", header, "",
            f"Tolerance: 1% relative, 0.5 points for percentages; Activity API overhead <= "
@@ -150,7 +175,7 @@ def build_report(work, catalog, variants, header):
     summary = ["| variant | cache | launches | raylab passes | ncu passes | raylab metrics pass (ms) "
                "| ncu run minus plain run (ms) | median ms without trace | with trace | overhead | "
                "metrics past tolerance |", "|---|---|---|---|---|---|---|---|---|---|---|"]
-    details, failures = [], []
+    details, failures, calibration = [], [], []
     for v in variants:
         compared = {}
         for mode in MODES:
@@ -161,6 +186,14 @@ def build_report(work, catalog, variants, header):
             plain_s, ncu_s = (float(x) for x in read(f"{work}/{v}.{mode}.walls").split())
             rows, fails = compare_mode(catalog, raylab, ncu1, ncu2)
             compared[mode] = rows
+            for kernel, quantity, low, high, ours, ok, theirs, ncu_ok in calibration_rows(
+                    raylab, ncu1, mode):
+                calibration.append(f"| {mode} | {kernel} | {quantity} | [{low:.6g}, {high:.6g}] | "
+                                   f"{fmt_num(ours)} | {'yes' if ok else 'NO'} | "
+                                   f"{fmt_num(theirs)} | {'yes' if ncu_ok else 'NO'} |")
+                if not ok:
+                    fails.append(f"calibration {kernel} {quantity}: raylab {ours:.6g} not in "
+                                 f"[{low:.6g}, {high:.6g}]")
             failures += [f"{v}, cache {mode}: {f}" for f in fails]
             m = raylab.get("metrics", {})
             if m.get("cache_control", "none") != mode:
@@ -202,7 +235,18 @@ def build_report(work, catalog, variants, header):
             details.append(f"| {metric['name']} | {metric['unit']} | {kernel} | "
                            + " | ".join(cells) + " |")
         details.append("")
-    out += ["## Summary", "", *summary, "", *details]
+    out += ["## Summary", "", *summary, ""]
+    if calibration:
+        out += ["## Calibration: counters against the kernels' arithmetic", "",
+                "`raylab profile --calibration` (profiling/calibration.h): a streaming read of 8x "
+                "the L2's size and a quarter-L2 buffer read 16 times, L2-only loads. The accepted "
+                "range follows from the code: L2 read sectors = bytes / 32 (1%); DRAM reads at most "
+                "the buffer (+3%), and from an evicted L2 at least 97% of it; the hit-rate bounds "
+                "of each kernel. ncu's reading of the same counters is checked against the same "
+                "ranges.", "",
+                "| cache | kernel | quantity | accepted | raylab | ok | ncu | ncu ok |",
+                "|---|---|---|---|---|---|---|---|", *calibration, ""]
+    out += details
     if failures:
         out += ["## Past tolerance", "", *[f"- {f}" for f in failures], ""]
     return "\n".join(out) + "\n", failures

@@ -17,7 +17,8 @@
 # Usage: scripts/validate-metrics.sh [RAYLAB_BINARY]
 # Environment: NCU (ncu), SCENE (scenes/paper-benchmark.json; generated with the paper's
 # generator when missing), WIDTH HEIGHT SPP DEPTH (1280 720 5 5, the paper's settings),
-# VARIANTS ("cuda-baseline cuda-fixed cuda-iterative cuda-shared"), TIMING_RUNS (10).
+# VARIANTS ("calibration cuda-baseline cuda-fixed cuda-iterative cuda-shared"; "calibration" is
+# raylab profile --calibration, kernels of known L2 and DRAM traffic), TIMING_RUNS (10).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -28,7 +29,7 @@ WIDTH=${WIDTH:-1280}
 HEIGHT=${HEIGHT:-720}
 SPP=${SPP:-5}
 DEPTH=${DEPTH:-5}
-VARIANTS=${VARIANTS:-"cuda-baseline cuda-fixed cuda-iterative cuda-shared"}
+VARIANTS=${VARIANTS:-"calibration cuda-baseline cuda-fixed cuda-iterative cuda-shared"}
 TIMING_RUNS=${TIMING_RUNS:-10}
 if [[ -n "${OUT:-}" ]]; then REPORT="$OUT/metric-validation.md"; else
   REPORT=reports/baselines/metric-validation.md; fi
@@ -59,27 +60,45 @@ settings=(--scene "$SCENE" --width "$WIDTH" --height "$HEIGHT" --spp "$SPP" --de
 now() { date +%s.%N; }
 # ncu's progress lines (with the pass count) are printed only without --csv: the first run of a
 # mode exports a report, whose CSV is read back with --import.
-run_ncu() {  # variant, cache mode, output stem
+run_ncu() {  # variant, cache mode, output stem; the target is in ${target[@]}, metrics in $hw
   local v=$1 mode=$2 stem=$3
-  "$NCU" --metrics "$HW" --clock-control none --cache-control "$mode" --replay-mode kernel \
-    -f -o "$stem" "$RAYLAB" profile "${settings[@]}" --variant "$v" --metrics none \
+  "$NCU" --metrics "$hw" --clock-control none --cache-control "$mode" --replay-mode kernel \
+    -f -o "$stem" "$RAYLAB" profile "${target[@]}" --metrics none \
     >"$stem.log" 2>&1 ||
     die "ncu failed for $v (cache $mode): $(grep -m1 -i 'error' "$stem.log" || tail -n 1 "$stem.log")"
   "$NCU" --import "$stem.ncu-rep" --csv --print-units base >"$stem.csv" 2>&1 ||
     die "ncu --import failed for $stem: $(tail -n 1 "$stem.csv")"
 }
+# The variant "calibration" is `raylab profile --calibration`: kernels of known traffic, whose
+# checks read raw counters besides the catalog's (the JSON lists them); ncu collects them too.
+calibration_hw() {
+  "$RAYLAB" profile --calibration --metrics none --json "$work/calibration.counters.json" \
+    >/dev/null || die "raylab profile --calibration failed"
+  /usr/bin/python3 -c '
+import json, sys
+extra = json.load(open(sys.argv[2]))["calibration"]["counters"]
+print(",".join(sorted(set(sys.argv[1].split(",")) | set(extra))))' "$HW" \
+    "$work/calibration.counters.json"
+}
 for v in $VARIANTS; do
+  target=("${settings[@]}" --variant "$v") hw=$HW
+  if [[ $v == calibration ]]; then
+    target=(--calibration)
+    hw=$(calibration_hw) || exit 2
+  fi
   for mode in none all; do
     # Timed runs (the Activity API's overhead) once per variant, with the kernel-replay pass.
     timing=(); [[ $mode == none ]] && timing=(--timing-runs "$TIMING_RUNS")
     echo "validate-metrics: $v: raylab profile --metrics all --cache-control $mode" >&2
-    "$RAYLAB" profile "${settings[@]}" --variant "$v" --metrics all --cache-control "$mode" \
+    "$RAYLAB" profile "${target[@]}" --metrics all --cache-control "$mode" \
       "${timing[@]}" --json "$work/$v.$mode.raylab.json" >"$work/$v.$mode.raylab.txt" ||
+      # A failed calibration check exits 1 after writing its JSON: the report shows it.
+      [[ $v == calibration && -s "$work/$v.$mode.raylab.json" ]] ||
       die "raylab profile failed for $v: $(tail -n 1 "$work/$v.$mode.raylab.txt")"
     # The same work without any of our CUPTI (ncu must be the only CUPTI client): warm-up + one
     # frame; the frame's launches are the last ones ncu reports.
     t0=$(now)
-    "$RAYLAB" profile "${settings[@]}" --variant "$v" --metrics none >/dev/null
+    "$RAYLAB" profile "${target[@]}" --metrics none >/dev/null
     t1=$(now)
     echo "validate-metrics: $v: ncu --cache-control $mode, twice" >&2
     run_ncu "$v" "$mode" "$work/$v.$mode.ncu1"

@@ -10,6 +10,7 @@
 #include <string>
 
 #include "profiling/activity_trace.h"
+#include "profiling/calibration.h"
 #include "profiling/gpu_devices.h"
 #include "profiling/metric_catalog.h"
 #include "profiling/metrics_collector.h"
@@ -240,6 +241,35 @@ INSTANTIATE_TEST_SUITE_P(Variants, ProfilingCacheControl,
                              if (c == '-') c = '_';
                            return n;
                          });
+
+// The collector's L2 and DRAM counters against two kernels whose traffic follows from their
+// code: exact L2 read sector counts, the resident buffer's hits, and from an evicted L2 the
+// buffers' size in DRAM reads. This checks the counting itself, where the paper kernels'
+// cache counts depend also on where their memory lies.
+class Calibration : public ::testing::TestWithParam<CacheControl> {};
+
+TEST_P(Calibration, CollectorCountsMatchTheKernelsTraffic) {
+  REQUIRE_GPU();
+  CalibrationWork work;
+  ASSERT_EQ(work.prepare(), "");
+  work.run();  // warm-up outside the metrics pass
+  std::vector<std::string> metrics = calibration_counters();
+  metrics.push_back("l2_tex_read_hit_rate");
+  MetricsResult r = collect_gpu_metrics(metrics, [&] { work.run(); }, {GetParam()});
+  if (r.status != "ok" && r.reason.find("INSUFFICIENT_PRIVILEGES") != std::string::npos)
+    GTEST_SKIP() << "profiling not permitted here: " << r.reason;
+  ASSERT_EQ(r.status, "ok") << r.reason;
+  ASSERT_EQ(r.kernels.size(), 2u);
+  const std::vector<CalibrationCheck> checks = check_calibration(work.expectations(), r);
+  ASSERT_EQ(checks.size(), 6u);
+  for (const CalibrationCheck& c : checks)
+    EXPECT_TRUE(c.ok) << c.kernel << " " << c.quantity << ": " << c.measured << " not in [" << c.low
+                      << ", " << c.high << "]";
+}
+
+INSTANTIATE_TEST_SUITE_P(Profiling, Calibration,
+                         ::testing::Values(CacheControl::kNone, CacheControl::kAll),
+                         [](const auto& info) { return std::string(to_string(info.param)); });
 
 }  // namespace
 }  // namespace raylab

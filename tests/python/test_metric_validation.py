@@ -209,3 +209,34 @@ def test_pass_count_from_progress_lines():
     assert mv.ncu_passes('==PROF== Profiling "k" - 0: 0%....50%....100% - 1 pass\n') == 1
     assert mv.ncu_passes("- 5 passes\n- 7 passes\n") == 7
     assert mv.ncu_passes("no progress lines") is None
+
+
+def test_calibration_rows_put_ncus_reading_beside_the_collectors():
+    checks = [
+        {"kernel": "calibrate_stream_read", "quantity": "L2 TEX read sectors", "measured": 1000.0,
+         "low": 990, "high": 1010, "ok": True},
+        {"kernel": "calibrate_stream_read", "quantity": "L2 TEX read hit %", "measured": 1.0,
+         "low": 0, "high": 12.5, "ok": True},
+        {"kernel": "calibrate_l2_resident", "quantity": "DRAM bytes read", "measured": None,
+         "low": 0, "high": 103, "ok": False},
+    ]
+    raylab = {"calibration": {"checks": checks},
+              "metrics": {"kernels": [{"name": "calibrate_stream_read", "values": {}},
+                                      {"name": "calibrate_l2_resident", "values": {}}]}}
+    warmup = {"name": "calibrate_stream_read", "hw": {}}
+    launches = [warmup,
+                {"name": "calibrate_stream_read",
+                 "hw": {"lts__t_sectors_srcunit_tex_op_read.sum": 1020.0,
+                        "lts__t_sectors_srcunit_tex_op_read_lookup_hit.sum": 10.0,
+                        "dram__bytes_read.sum": 5.0}},
+                {"name": "calibrate_l2_resident",
+                 "hw": {"lts__t_sectors_srcunit_tex_op_read.sum": 10.0,
+                        "lts__t_sectors_srcunit_tex_op_read_lookup_hit.sum": 9.0,
+                        "dram__bytes_read.sum": 100.0}}]
+    rows = mv.calibration_rows(raylab, launches, "all")
+    assert [(r[0], r[1]) for r in rows] == [(c["kernel"], c["quantity"]) for c in checks]
+    # ncu's last two launches are the calibration's; the warm-up's are skipped.
+    assert rows[0][6] == 1020.0 and rows[0][7] is False  # 2% past the count
+    assert rows[1][6] == pytest.approx(100 * 10 / 1020) and rows[1][7] is True
+    assert math.isnan(rows[2][4]) and rows[2][5] is False  # raylab's missing reading fails
+    assert rows[2][6] == 100.0 and rows[2][7] is True

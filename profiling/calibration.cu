@@ -1,0 +1,127 @@
+#include <cuda_runtime.h>
+
+#include <chrono>
+#include <cstdint>
+#include <stdexcept>
+#include <string>
+#include <utility>
+
+#include "profiling/calibration.h"
+#include "renderers/core/stopwatch.h"
+
+namespace raylab {
+namespace {
+
+constexpr int kThreads = 512;
+constexpr int kResidentRepeats = 16;
+constexpr size_t kSectorBytes = 32;
+
+// L2-only loads (ld.global.cg, no L1 allocation): every load reaches L2, so the TEX unit's L2
+// read sectors are exactly the bytes loaded over 32. The XOR feeds a store that never happens
+// (the buffers are zero), which keeps the loads alive.
+__global__ void calibrate_stream_read(const uint4* __restrict__ data, size_t count,
+                                      unsigned* sink) {
+  unsigned acc = 0;
+  for (size_t i = blockIdx.x * size_t(blockDim.x) + threadIdx.x; i < count;
+       i += size_t(gridDim.x) * blockDim.x) {
+    const uint4 v = __ldcg(data + i);
+    acc ^= v.x ^ v.y ^ v.z ^ v.w;
+  }
+  if (acc != 0) *sink = acc;
+}
+
+__global__ void calibrate_l2_resident(const uint4* __restrict__ data, size_t count, int repeats,
+                                      unsigned* sink) {
+  unsigned acc = 0;
+  for (int r = 0; r < repeats; ++r)
+    for (size_t i = blockIdx.x * size_t(blockDim.x) + threadIdx.x; i < count;
+         i += size_t(gridDim.x) * blockDim.x) {
+      const uint4 v = __ldcg(data + i);
+      acc ^= v.x ^ v.y ^ v.z ^ v.w;
+    }
+  if (acc != 0) *sink = acc;
+}
+
+std::string failure(const char* what, cudaError_t e) {
+  return std::string("calibration: ") + what + " failed: " + cudaGetErrorName(e) + " (" +
+         cudaGetErrorString(e) + ")";
+}
+
+}  // namespace
+
+CalibrationWork::~CalibrationWork() {
+  if (stream_) cudaFree(stream_);
+  if (resident_) cudaFree(resident_);
+  if (sink_) cudaFree(sink_);
+}
+
+std::string CalibrationWork::prepare() {
+  int device = 0, l2_bytes = 0, sms = 0;
+  if (cudaError_t e = cudaGetDevice(&device); e != cudaSuccess) return failure("cudaGetDevice", e);
+  cudaDeviceGetAttribute(&l2_bytes, cudaDevAttrL2CacheSize, device);
+  cudaDeviceGetAttribute(&sms, cudaDevAttrMultiProcessorCount, device);
+  if (l2_bytes <= 0 || sms <= 0) return "calibration: the device reports no L2 size or SM count";
+  // Whole multiples of one grid-stride sweep (blocks x threads x 16 B), so every thread loads
+  // the same number of times and no tail changes the count.
+  blocks_ = 4 * sms;
+  const size_t sweep = size_t(blocks_) * kThreads * sizeof(uint4);
+  auto round_up = [sweep](size_t b) { return (b + sweep - 1) / sweep * sweep; };
+  stream_bytes_ = round_up(8 * size_t(l2_bytes));
+  resident_bytes_ = round_up(size_t(l2_bytes) / 4);
+  for (auto [buffer, bytes] : {std::pair{&stream_, stream_bytes_}, {&resident_, resident_bytes_}}) {
+    if (cudaError_t e = cudaMalloc(buffer, bytes); e != cudaSuccess) {
+      *buffer = nullptr;
+      return failure(("cudaMalloc of " + std::to_string(bytes >> 20) + " MiB").c_str(), e);
+    }
+    if (cudaError_t e = cudaMemset(*buffer, 0, bytes); e != cudaSuccess)
+      return failure("cudaMemset", e);
+  }
+  if (cudaError_t e = cudaMalloc(&sink_, sizeof(unsigned)); e != cudaSuccess) {
+    sink_ = nullptr;
+    return failure("cudaMalloc", e);
+  }
+  if (cudaError_t e = cudaDeviceSynchronize(); e != cudaSuccess)
+    return failure("cudaDeviceSynchronize", e);
+  const uint64_t resident_read = uint64_t(resident_bytes_) * kResidentRepeats;
+  expected_ = {
+      {"calibrate_stream_read", stream_bytes_, stream_bytes_ / kSectorBytes, stream_bytes_,
+       // Each sector is read once: a hit needs it left in L2 from before. From an evicted L2
+       // none is; with caches as found, at most an L2's worth of the 8x buffer.
+       0, 100.0 / 8},
+      {"calibrate_l2_resident", resident_read, resident_read / kSectorBytes, resident_bytes_,
+       // Only the first of the 16 reads of a sector may miss (a second partition's copy may
+       // miss once more): at least 14 in 16 hit.
+       100.0 * (kResidentRepeats - 2) / kResidentRepeats, 100},
+  };
+  return "";
+}
+
+RenderStats CalibrationWork::run() {
+  RenderStats stats;
+  if (!stream_) throw std::logic_error("CalibrationWork::run before a successful prepare()");
+  cudaEvent_t start, stop;
+  cudaEventCreate(&start);
+  cudaEventCreate(&stop);
+  const auto t0 = std::chrono::steady_clock::now();
+  cudaEventRecord(start);
+  calibrate_stream_read<<<blocks_, kThreads>>>(static_cast<const uint4*>(stream_),
+                                               stream_bytes_ / sizeof(uint4), sink_);
+  calibrate_l2_resident<<<blocks_, kThreads>>>(static_cast<const uint4*>(resident_),
+                                               resident_bytes_ / sizeof(uint4), kResidentRepeats,
+                                               sink_);
+  cudaEventRecord(stop);
+  cudaError_t launched = cudaGetLastError();
+  cudaError_t finished = cudaEventSynchronize(stop);
+  if (launched != cudaSuccess || finished != cudaSuccess)
+    throw std::runtime_error(
+        failure("the calibration kernels", launched != cudaSuccess ? launched : finished));
+  stats.render_ms = ms_since(t0);
+  float kernel_ms = 0;
+  cudaEventElapsedTime(&kernel_ms, start, stop);
+  stats.kernel_ms = kernel_ms;
+  cudaEventDestroy(start);
+  cudaEventDestroy(stop);
+  return stats;
+}
+
+}  // namespace raylab

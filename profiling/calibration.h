@@ -1,0 +1,74 @@
+// Calibration kernels for the collector: two kernels whose L2 and DRAM traffic is known from
+// their code, so the collector's cache counters can be checked against arithmetic and not only
+// against another tool. The paper's kernels cannot serve: cuda-fixed's recursion stack is about
+// the L2's size, and its L2 and DRAM counts move with the stack's stride under ncu as much as
+// they differ between the tools (reports/baselines/metric-validation-h100.md).
+//   calibrate_stream_read   reads a buffer 8x the L2's size once, L2-only loads (ld.global.cg):
+//                           L2 TEX read sectors = bytes / 32; from an evicted L2, DRAM reads
+//                           about the buffer's size and an L2 read hit rate near 0.
+//   calibrate_l2_resident   reads a quarter-L2 buffer 16 times the same way: the same sector
+//                           count per read; all but the first read of each sector hit.
+// Built without CUDA, prepare() fails with the reason.
+#pragma once
+
+#include <cstddef>
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "profiling/metrics_collector.h"
+#include "renderers/renderer.h"
+
+namespace raylab {
+
+// What one calibration kernel must show, from its code and sizes.
+struct CalibrationExpectation {
+  std::string kernel;
+  uint64_t bytes_read = 0;           // bytes the kernel loads, all through L2
+  uint64_t l2_read_sectors = 0;      // = bytes_read / 32
+  uint64_t distinct_bytes = 0;       // the buffer: DRAM reads from an evicted L2
+  double min_l2_read_hit_pct = 0;    // lower bound on the TEX read hit rate
+  double max_l2_read_hit_pct = 100;  // upper bound on it (from an evicted L2)
+};
+
+class CalibrationWork {
+ public:
+  CalibrationWork() = default;
+  ~CalibrationWork();
+  CalibrationWork(const CalibrationWork&) = delete;
+  CalibrationWork& operator=(const CalibrationWork&) = delete;
+
+  // Allocates and zeroes the buffers on the current device: "" or the one-line reason.
+  std::string prepare();
+  // Launches both kernels once and waits: wall time, and their time by CUDA events.
+  RenderStats run();
+  const std::vector<CalibrationExpectation>& expectations() const { return expected_; }
+
+ private:
+  void* stream_ = nullptr;
+  void* resident_ = nullptr;
+  unsigned* sink_ = nullptr;
+  size_t stream_bytes_ = 0, resident_bytes_ = 0;
+  int blocks_ = 0;
+  std::vector<CalibrationExpectation> expected_;
+};
+
+// The raw counters the checks read, collected besides whatever metrics were asked for.
+const std::vector<std::string>& calibration_counters();
+
+// One comparison of a measured counter with what the kernel's code implies.
+struct CalibrationCheck {
+  std::string kernel, quantity;  // e.g. "calibrate_stream_read", "L2 TEX read sectors"
+  double measured = 0;
+  double low = 0, high = 0;  // the accepted range
+  bool ok = false;
+};
+
+// Checks a collection of the calibration work (with calibration_counters() among its
+// metrics): L2 read sectors within 1% of the count; the TEX read hit rate within its bounds;
+// DRAM reads at most the buffer (+3%), and from an evicted L2 (CacheControl::kAll) at least
+// 97% of it. A kernel missing from `result` fails its checks.
+std::vector<CalibrationCheck> check_calibration(const std::vector<CalibrationExpectation>& expected,
+                                                const MetricsResult& result);
+
+}  // namespace raylab
