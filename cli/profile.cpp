@@ -293,7 +293,7 @@ void run_calibration(const ProfileOptions& o) {
     expected.push_back({{"kernel", e.kernel},
                         {"bytes_read", e.bytes_read},
                         {"l2_read_sectors", e.l2_read_sectors},
-                        {"distinct_bytes", e.distinct_bytes},
+                        {"dram_bytes", e.dram_bytes},
                         {"min_l2_read_hit_pct", e.min_l2_read_hit_pct},
                         {"max_l2_read_hit_pct", e.max_l2_read_hit_pct}});
   nlohmann::json doc = {
@@ -304,7 +304,7 @@ void run_calibration(const ProfileOptions& o) {
       {"calibration", {{"expected", expected}, {"counters", calibration_counters()}}}};
   const GpuWork work{
       "calibration",
-      [] { return std::string("(a streaming read 8x L2, a quarter-L2 buffer read 16x)"); },
+      [] { return std::string("(32 sweeps over 8x the L2, a quarter-L2 buffer read 1024x)"); },
       [&] { return calibration.run(); }, calibration_counters()};
   MetricsResult result;
   {

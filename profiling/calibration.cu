@@ -13,33 +13,38 @@ namespace raylab {
 namespace {
 
 constexpr int kThreads = 512;
-constexpr int kResidentRepeats = 16;
+constexpr int kStreamSweeps = 32;
+constexpr int kResidentRepeats = 1024;
 constexpr size_t kSectorBytes = 32;
 
 // L2-only loads (ld.global.cg, no L1 allocation): every load reaches L2, so the TEX unit's L2
 // read sectors are exactly the bytes loaded over 32. The XOR feeds a store that never happens
 // (the buffers are zero), which keeps the loads alive.
-__global__ void calibrate_stream_read(const uint4* __restrict__ data, size_t count,
-                                      unsigned* sink) {
+__device__ void read_repeatedly(const uint4* __restrict__ data, size_t count, int repeats,
+                                unsigned* sink) {
   unsigned acc = 0;
-  for (size_t i = blockIdx.x * size_t(blockDim.x) + threadIdx.x; i < count;
-       i += size_t(gridDim.x) * blockDim.x) {
-    const uint4 v = __ldcg(data + i);
-    acc ^= v.x ^ v.y ^ v.z ^ v.w;
-  }
-  if (acc != 0) *sink = acc;
-}
-
-__global__ void calibrate_l2_resident(const uint4* __restrict__ data, size_t count, int repeats,
-                                      unsigned* sink) {
-  unsigned acc = 0;
-  for (int r = 0; r < repeats; ++r)
+  for (int r = 0; r < repeats; ++r) {
     for (size_t i = blockIdx.x * size_t(blockDim.x) + threadIdx.x; i < count;
          i += size_t(gridDim.x) * blockDim.x) {
       const uint4 v = __ldcg(data + i);
       acc ^= v.x ^ v.y ^ v.z ^ v.w;
     }
+    // Each sweep must load again: without this the compiler may keep one sweep's loads for
+    // the next (the data is read-only) or see that an even number of XORs cancels.
+    asm volatile("" ::: "memory");
+  }
   if (acc != 0) *sink = acc;
+}
+
+// Two kernels, so that each has its own name in the profile.
+__global__ void calibrate_stream_read(const uint4* __restrict__ data, size_t count, int sweeps,
+                                      unsigned* sink) {
+  read_repeatedly(data, count, sweeps, sink);
+}
+
+__global__ void calibrate_l2_resident(const uint4* __restrict__ data, size_t count, int repeats,
+                                      unsigned* sink) {
+  read_repeatedly(data, count, repeats, sink);
 }
 
 std::string failure(const char* what, cudaError_t e) {
@@ -82,15 +87,16 @@ std::string CalibrationWork::prepare() {
   }
   if (cudaError_t e = cudaDeviceSynchronize(); e != cudaSuccess)
     return failure("cudaDeviceSynchronize", e);
+  const uint64_t stream_read = uint64_t(stream_bytes_) * kStreamSweeps;
   const uint64_t resident_read = uint64_t(resident_bytes_) * kResidentRepeats;
   expected_ = {
-      {"calibrate_stream_read", stream_bytes_, stream_bytes_ / kSectorBytes, stream_bytes_,
-       // Each sector is read once: a hit needs it left in L2 from before. From an evicted L2
-       // none is; with caches as found, at most an L2's worth of the 8x buffer.
+      {"calibrate_stream_read", stream_read, stream_read / kSectorBytes, stream_read,
+       // A sector hits only if it outlived the 7 L2-sizes read since its last read (or was in
+       // L2 before the kernel): at most an eighth.
        0, 100.0 / 8},
       {"calibrate_l2_resident", resident_read, resident_read / kSectorBytes, resident_bytes_,
-       // Only the first of the 16 reads of a sector may miss (a second partition's copy may
-       // miss once more): at least 14 in 16 hit.
+       // Only the first read of a sector may miss (a second partition's copy may miss once
+       // more): all but two in kResidentRepeats hit.
        100.0 * (kResidentRepeats - 2) / kResidentRepeats, 100},
   };
   return "";
@@ -105,7 +111,7 @@ RenderStats CalibrationWork::run() {
   const auto t0 = std::chrono::steady_clock::now();
   cudaEventRecord(start);
   calibrate_stream_read<<<blocks_, kThreads>>>(static_cast<const uint4*>(stream_),
-                                               stream_bytes_ / sizeof(uint4), sink_);
+                                               stream_bytes_ / sizeof(uint4), kStreamSweeps, sink_);
   calibrate_l2_resident<<<blocks_, kThreads>>>(static_cast<const uint4*>(resident_),
                                                resident_bytes_ / sizeof(uint4), kResidentRepeats,
                                                sink_);

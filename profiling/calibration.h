@@ -3,11 +3,13 @@
 // against another tool. The paper's kernels cannot serve: cuda-fixed's recursion stack is about
 // the L2's size, and its L2 and DRAM counts move with the stack's stride under ncu as much as
 // they differ between the tools (reports/baselines/metric-validation-h100.md).
-//   calibrate_stream_read   reads a buffer 8x the L2's size once, L2-only loads (ld.global.cg):
-//                           L2 TEX read sectors = bytes / 32; from an evicted L2, DRAM reads
-//                           about the buffer's size and an L2 read hit rate near 0.
-//   calibrate_l2_resident   reads a quarter-L2 buffer 16 times the same way: the same sector
-//                           count per read; all but the first read of each sector hit.
+//   calibrate_stream_read   sweeps 32 times over a buffer 8x the L2's size, L2-only loads
+//                           (ld.global.cg): L2 TEX read sectors = bytes / 32; each sweep has
+//                           evicted the last one's lines, so DRAM reads = bytes read, hits ~0.
+//   calibrate_l2_resident   reads a quarter-L2 buffer 1024 times the same way: the same sector
+//                           count; only the first read of a sector misses.
+// Both run for milliseconds, so the few microseconds by which a profiler's range may exceed a
+// kernel stay under the validation's 1% in the per-second metrics.
 // Built without CUDA, prepare() fails with the reason.
 #pragma once
 
@@ -26,7 +28,7 @@ struct CalibrationExpectation {
   std::string kernel;
   uint64_t bytes_read = 0;           // bytes the kernel loads, all through L2
   uint64_t l2_read_sectors = 0;      // = bytes_read / 32
-  uint64_t distinct_bytes = 0;       // the buffer: DRAM reads from an evicted L2
+  uint64_t dram_bytes = 0;           // DRAM reads from an evicted L2
   double min_l2_read_hit_pct = 0;    // lower bound on the TEX read hit rate
   double max_l2_read_hit_pct = 100;  // upper bound on it (from an evicted L2)
 };
@@ -66,7 +68,7 @@ struct CalibrationCheck {
 
 // Checks a collection of the calibration work (with calibration_counters() among its
 // metrics): L2 read sectors within 1% of the count; the TEX read hit rate within its bounds;
-// DRAM reads at most the buffer (+3%), and from an evicted L2 (CacheControl::kAll) at least
+// DRAM reads at most dram_bytes (+3%), and from an evicted L2 (CacheControl::kAll) at least
 // 97% of it. A kernel missing from `result` fails its checks.
 std::vector<CalibrationCheck> check_calibration(const std::vector<CalibrationExpectation>& expected,
                                                 const MetricsResult& result);

@@ -32,14 +32,14 @@ std::vector<CalibrationCheck> check_calibration(const std::vector<CalibrationExp
     };
     const double sectors = value("lts__t_sectors_srcunit_tex_op_read.sum");
     const double hits = value("lts__t_sectors_srcunit_tex_op_read_lookup_hit.sum");
-    const double count = double(e.l2_read_sectors), buffer = double(e.distinct_bytes);
+    const double count = double(e.l2_read_sectors), dram = double(e.dram_bytes);
     check("L2 TEX read sectors", sectors, count * (1 - kCountTolerance),
           count * (1 + kCountTolerance));
     check("L2 TEX read hit %", sectors > 0 ? 100 * hits / sectors : std::nan(""),
           e.min_l2_read_hit_pct, e.max_l2_read_hit_pct);
     check("DRAM bytes read", value("dram__bytes_read.sum"),
-          result.cache_control == CacheControl::kAll ? buffer * (1 - kDramTolerance) : 0,
-          buffer * (1 + kDramTolerance));
+          result.cache_control == CacheControl::kAll ? dram * (1 - kDramTolerance) : 0,
+          dram * (1 + kDramTolerance));
   }
   return checks;
 }

@@ -31,8 +31,27 @@ CatalogMetric scaled(std::string name, std::string description, std::string unit
                      const std::string& hw_metric, double factor) {
   char f[32];
   std::snprintf(f, sizeof f, "%g", factor);
-  return CatalogMetric{std::move(name), std::move(description), std::move(unit), {hw_metric},
-                       hw_metric + " * " + f, false, 0, kInf};
+  return CatalogMetric{std::move(name),
+                       std::move(description),
+                       std::move(unit),
+                       {hw_metric},
+                       hw_metric + " * " + f,
+                       false,
+                       0,
+                       kInf};
+}
+
+// Percent of `lookups` that hit: both counted in the same pass (one unit's sectors).
+CatalogMetric hit_rate(std::string name, std::string description, const std::string& hits,
+                       const std::string& lookups) {
+  return CatalogMetric{std::move(name),
+                       std::move(description),
+                       "%",
+                       {hits, lookups},
+                       "100 * " + hits + " / " + lookups,
+                       true,
+                       0,
+                       100};
 }
 
 CatalogMetric flop_count(std::string name, std::string description, const std::string& p) {
@@ -119,10 +138,16 @@ std::vector<CatalogMetric> build_catalog() {
                      "%", "smsp__cycles_active.avg.pct_of_peak_sustained_elapsed", true, 0, 100));
   c.push_back(direct("dram_read_throughput", "Device memory read throughput", "bytes/s",
                      "dram__bytes_read.sum.per_second", false, 0, kInf));
-  c.push_back(direct("l2_tex_hit_rate", "L2 hit rate over all sector lookups", "%",
-                     "lts__t_sector_hit_rate.pct", true, 0, 100));
-  c.push_back(direct("l2_tex_read_hit_rate", "L2 hit rate for reads", "%",
-                     "lts__t_sector_op_read_hit_rate.pct", true, 0, 100));
+  // nvprof's l2_tex_* counted the requests of the texture unit (the SMs' L1TEX) alone, as these
+  // do. The all-client rates (lts__t_sector_hit_rate.pct) also count other L2 clients: under
+  // kernel replay they took in CUPTI's memory-restore copies, 2.3 points on the calibration's
+  // L2-resident kernel (H200), while its TEX counts matched ncu's to the sector.
+  c.push_back(hit_rate("l2_tex_hit_rate", "L2 hit rate for all requests from the texture unit",
+                       "lts__t_sectors_srcunit_tex_lookup_hit.sum",
+                       "lts__t_sectors_srcunit_tex.sum"));
+  c.push_back(hit_rate("l2_tex_read_hit_rate", "L2 hit rate for reads from the texture unit",
+                       "lts__t_sectors_srcunit_tex_op_read_lookup_hit.sum",
+                       "lts__t_sectors_srcunit_tex_op_read.sum"));
   c.push_back(direct("local_load_transactions", "Local memory load sectors (register spills)",
                      "sectors", "l1tex__t_sectors_pipe_lsu_mem_local_op_ld.sum", false, 0, kInf));
   c.push_back(direct("local_store_transactions", "Local memory store sectors (register spills)",

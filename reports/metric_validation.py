@@ -238,11 +238,11 @@ def build_report(work, catalog, variants, header):
     out += ["## Summary", "", *summary, ""]
     if calibration:
         out += ["## Calibration: counters against the kernels' arithmetic", "",
-                "`raylab profile --calibration` (profiling/calibration.h): a streaming read of 8x "
-                "the L2's size and a quarter-L2 buffer read 16 times, L2-only loads. The accepted "
-                "range follows from the code: L2 read sectors = bytes / 32 (1%); DRAM reads at most "
-                "the buffer (+3%), and from an evicted L2 at least 97% of it; the hit-rate bounds "
-                "of each kernel. ncu's reading of the same counters is checked against the same "
+                "`raylab profile --calibration` (profiling/calibration.h): 32 sweeps over a buffer "
+                "8x the L2's size, and a quarter-L2 buffer read 1024 times, L2-only loads. The "
+                "accepted range follows from the code: L2 read sectors = bytes / 32 (1%); DRAM "
+                "reads at most what the kernel must fetch (+3%), and from an evicted L2 at least "
+                "97% of it; the hit-rate bounds of each kernel. ncu's reading of the same counters is checked against the same "
                 "ranges.", "",
                 "| cache | kernel | quantity | accepted | raylab | ok | ncu | ncu ok |",
                 "|---|---|---|---|---|---|---|---|", *calibration, ""]

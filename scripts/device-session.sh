@@ -8,6 +8,7 @@
 #   check            build, GPU tests, paper-table2 for the CUDA variants, compare (gpu-check.sh)
 #   quick-tests      build, then the GPU tests, four at a time but the profiler's one at a time
 #                    (CUPTI profiles one process at a time): about a third of check's time
+#   calibration-tests  build, then the calibration's and the catalog's GPU tests (~40 s)
 #   profiler-tests   build, then the collector's GPU tests alone (calibration included), serially
 #   sanitize         compute-sanitizer memcheck + racecheck on every CUDA variant
 #   validate         scripts/validate-metrics.sh (collector against ncu; Activity overhead)
@@ -44,6 +45,8 @@ run_step() {  # name, directory for its logs
       local parallel=$?
       ctest -L gpu -R "Profiling|CollectorFailures|PaperFindings" --output-on-failure || return 1
       return $parallel ;;
+    calibration-tests) ensure_built "$dir" && cd build/gpu &&
+      ctest -L gpu -R "Calibration|EveryCatalogMetric" --output-on-failure ;;
     profiler-tests) ensure_built "$dir" && cd build/gpu &&
       ctest -L gpu -R "Profiling|CollectorFailures|PaperFindings" --output-on-failure ;;
     sanitize) ensure_built "$dir" && scripts/sanitize-gpu.sh "$bin" ;;
