@@ -18,8 +18,7 @@
 #   probe-shared     scripts/probe-shared-metric.sh (what the shared-load counter counts)
 #   probe-l2         scripts/probe-l2-clients.sh (the collector's and ncu's L2 counters by client)
 #   probe-layout     scripts/probe-l2-layout.sh (those counters under other memory layouts)
-#   probe-placement  scripts/probe-l2-placement.sh (the same with device memory padded; the
-#                    collector inside an idle ncu)
+#   probe-placement  scripts/probe-l2-placement.sh (the same with device memory padded)
 set -uo pipefail
 cd "$(dirname "$0")/.."
 out=${OUT:-out/device-session}

@@ -5,10 +5,10 @@
 # with every instruction and local-memory count unchanged; cuda-iterative, whose stack size that
 # probe could not change, kept a 2-point gap. Here nothing about the kernel changes: a preloaded
 # library (probes/device_pad.cpp) takes RAYLAB_PROBE_PAD_MB of device memory before main(), so
-# every later allocation moves. Each pad runs under both tools. Last, the collector runs inside
-# a process that ncu has injected but profiles nothing of ("in-ncu"): ncu's own allocations are
-# there, as when ncu measures. If the collector then reads ncu's numbers, the tools agree and the
-# gap was the memory layout that ncu's presence makes.
+# every later allocation moves. Each pad runs under both tools. (The collector cannot run inside
+# a process that ncu has injected, even one ncu profiles nothing of: CUPTI refuses a second
+# client, CUPTI_ERROR_MULTIPLE_SUBSCRIBERS_NOT_SUPPORTED, H200 at 0a8cc09.)
+# Results: reports/baselines/l2-probes.md.
 # Usage: scripts/probe-l2-placement.sh [RAYLAB_BINARY]   (output under $OUT when set)
 # Environment: VARIANTS ("cuda-fixed cuda-iterative"), PADS_MB ("0 64 512 4096").
 set -uo pipefail
@@ -41,10 +41,6 @@ for v in $variants; do
       "$bin" profile "${settings[@]}" --variant "$v" --metrics none >"$out/$v.pad$mb.ncu.csv" 2>&1
   done
   unset RAYLAB_PROBE_PAD_MB
-  echo "probe-l2-placement: $v, collector inside an idle ncu" >&2
-  ncu "${ncu_args[@]}" --kernel-name regex:'^raylab_probe_no_such_kernel$' \
-    "$bin" profile "${settings[@]}" --variant "$v" --metrics "$metrics" \
-    --json "$out/$v.in-ncu.raylab.json" >"$out/$v.in-ncu.raylab.txt" 2>&1
 done
 /usr/bin/python3 scripts/probes/counter_table.py "$out" scripts/probes/l2-layout-metrics.txt \
-  "$variants" "${conditions[@]}" in-ncu | tee "$out/probe-l2-placement.md"
+  "$variants" "${conditions[@]}" | tee "$out/probe-l2-placement.md"
