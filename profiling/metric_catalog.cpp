@@ -139,9 +139,10 @@ std::vector<CatalogMetric> build_catalog() {
   c.push_back(direct("dram_read_throughput", "Device memory read throughput", "bytes/s",
                      "dram__bytes_read.sum.per_second", false, 0, kInf));
   // nvprof's l2_tex_* counted the requests of the texture unit (the SMs' L1TEX) alone, as these
-  // do. The all-client rates (lts__t_sector_hit_rate.pct) also count other L2 clients: under
-  // kernel replay they took in CUPTI's memory-restore copies, 2.3 points on the calibration's
-  // L2-resident kernel (H200), while its TEX counts matched ncu's to the sector.
+  // do. The all-client rates (lts__t_sector_hit_rate.pct) also count other L2 clients: on the
+  // calibration's L2-resident kernel (H200) they read 2.3 points below ncu's under kernel replay
+  // only, while its TEX counts matched ncu's to the sector (other traffic in the range; CUPTI's
+  // memory restore between passes is the likely client).
   c.push_back(hit_rate("l2_tex_hit_rate", "L2 hit rate for all requests from the texture unit",
                        "lts__t_sectors_srcunit_tex_lookup_hit.sum",
                        "lts__t_sectors_srcunit_tex.sum"));
