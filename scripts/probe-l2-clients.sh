@@ -12,12 +12,8 @@
 # Environment: VARIANTS ("cuda-fixed cuda-iterative").
 set -uo pipefail
 cd "$(dirname "$0")/.."
-bin=${1:-build/gpu/raylab}
-out=${OUT:-out/probe-l2-clients}
-variants=${VARIANTS:-"cuda-fixed cuda-iterative"}
-mkdir -p "$out"
-metrics=$(grep -v '^#' scripts/probes/l2-client-metrics.txt | paste -sd, -)
-settings=(--scene scenes/paper-benchmark.json --width 1280 --height 720 --spp 5 --depth 5)
+. scripts/probes/l2-probe-setup.sh
+l2_probe_setup probe-l2-clients scripts/probes/l2-client-metrics.txt "${1:-build/gpu/raylab}"
 for v in $variants; do
   for mode in none all; do
     echo "probe-l2-clients: $v, cache control $mode" >&2

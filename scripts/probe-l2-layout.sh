@@ -14,12 +14,8 @@
 # Environment: VARIANTS ("cuda-fixed cuda-iterative").
 set -uo pipefail
 cd "$(dirname "$0")/.."
-bin=${1:-build/gpu/raylab}
-out=${OUT:-out/probe-l2-layout}
-variants=${VARIANTS:-"cuda-fixed cuda-iterative"}
-mkdir -p "$out"
-metrics=$(grep -v '^#' scripts/probes/l2-layout-metrics.txt | paste -sd, -)
-settings=(--scene scenes/paper-benchmark.json --width 1280 --height 720 --spp 5 --depth 5)
+. scripts/probes/l2-probe-setup.sh
+l2_probe_setup probe-l2-layout scripts/probes/l2-layout-metrics.txt "${1:-build/gpu/raylab}"
 # name=environment; "base" twice for each tool's run-to-run spread.
 layouts=("base=" "base2=" "stack8k=RAYLAB_DEVICE_STACK_BYTES=8192"
          "stack16k=RAYLAB_DEVICE_STACK_BYTES=16384" "eager=CUDA_MODULE_LOADING=EAGER")

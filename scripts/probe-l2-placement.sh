@@ -13,17 +13,13 @@
 # Environment: VARIANTS ("cuda-fixed cuda-iterative"), PADS_MB ("0 64 512 4096").
 set -uo pipefail
 cd "$(dirname "$0")/.."
-bin=$(realpath "${1:-build/gpu/raylab}")
-out=${OUT:-out/probe-l2-placement}
-variants=${VARIANTS:-"cuda-fixed cuda-iterative"}
+. scripts/probes/l2-probe-setup.sh
+l2_probe_setup probe-l2-placement scripts/probes/l2-layout-metrics.txt "${1:-build/gpu/raylab}"
 pads=${PADS_MB:-"0 64 512 4096"}
-mkdir -p "$out"
 pad_lib=$(realpath "$out")/device_pad.so
 cuda_home=${CUDA_HOME:-/usr/local/cuda}
 g++ -O2 -shared -fPIC -I"$cuda_home/include" -o "$pad_lib" scripts/probes/device_pad.cpp \
   -L"$cuda_home/lib64/stubs" -lcuda || exit 1
-metrics=$(grep -v '^#' scripts/probes/l2-layout-metrics.txt | paste -sd, -)
-settings=(--scene scenes/paper-benchmark.json --width 1280 --height 720 --spp 5 --depth 5)
 ncu_args=(--clock-control none --cache-control none --replay-mode kernel)
 # The pad goes to raylab only: ncu's front end must not load it, and ncu's own injection library
 # is already in LD_PRELOAD when the target starts, so the pad is appended to it there.
