@@ -3,6 +3,7 @@
 For each variant and each cache mode ("none": caches as the pass finds them; "all": L2 flushed
 before each pass), the work directory holds
   VARIANT.MODE.raylab.json   raylab profile --metrics all --cache-control MODE --json
+  VARIANT.MODE.raylab2.json  the same, second run (optional): the collector's own spread
   VARIANT.MODE.ncu1.csv      ncu --csv --print-units base (details page), first run
   VARIANT.MODE.ncu2.csv      the same, second run: ncu's own run-to-run spread
   VARIANT.MODE.ncu1.log      the first run's progress lines ("... - 5 passes")
@@ -165,6 +166,32 @@ def calibration_rows(raylab, ncu_launch_list, mode):
     return rows
 
 
+def own_spread(catalog, first, second):
+    """Catalog metrics whose value differs between the collector's two runs by more than the
+    tolerance, worst launch each: [(metric, kernel, value, value2, deviation)], and how many
+    metrics were compared."""
+    k1 = first.get("metrics", {}).get("kernels", [])
+    k2 = second.get("metrics", {}).get("kernels", [])
+    rows, compared = [], 0
+    for metric in catalog:
+        worst = None
+        for a, b in zip(k1, k2):
+            x = a["values"].get(metric["name"], {}).get("value")
+            y = b["values"].get(metric["name"], {}).get("value")
+            if x is None or y is None:
+                continue
+            dev = deviation(float(y), float(x), metric["is_percentage"])
+            if worst is None or dev > worst[4]:
+                worst = (metric, a["name"], float(x), float(y), dev)
+        if worst is None:
+            continue
+        compared += 1
+        limit = POINT_TOLERANCE if metric["is_percentage"] else RELATIVE_TOLERANCE
+        if worst[4] > limit:
+            rows.append(worst)
+    return rows, compared
+
+
 def build_report(work, catalog, variants, header):
     out = ["# Metric validation: raylab's CUPTI collector against Nsight Compute", "", header, "",
            f"Tolerance: 1% relative, 0.5 points for percentages; Activity API overhead <= "
@@ -175,7 +202,7 @@ def build_report(work, catalog, variants, header):
     summary = ["| variant | cache | launches | raylab passes | ncu passes | raylab metrics pass (ms) "
                "| ncu run minus plain run (ms) | median ms without trace | with trace | overhead | "
                "metrics past tolerance |", "|---|---|---|---|---|---|---|---|---|---|---|"]
-    details, failures, calibration = [], [], []
+    details, failures, calibration, spread_rows = [], [], [], []
     for v in variants:
         compared = {}
         for mode in MODES:
@@ -186,6 +213,15 @@ def build_report(work, catalog, variants, header):
             plain_s, ncu_s = (float(x) for x in read(f"{work}/{v}.{mode}.walls").split())
             rows, fails = compare_mode(catalog, raylab, ncu1, ncu2)
             compared[mode] = rows
+            try:
+                second = json.loads(read(f"{work}/{v}.{mode}.raylab2.json"))
+            except OSError:
+                second = None
+            if second is not None:
+                moved, count = own_spread(catalog, raylab, second)
+                spread_rows.append(f"| {v} | {mode} | {count - len(moved)} of {count} | " + (
+                    "; ".join(f"{m['name']} {fmt_dev(d, m['is_percentage'])} ({kernel})"
+                              for m, kernel, _, _, d in moved) or "none") + " |")
             for kernel, quantity, low, high, ours, ok, theirs, ncu_ok in calibration_rows(
                     raylab, ncu1, mode):
                 calibration.append(f"| {mode} | {kernel} | {quantity} | [{low:.6g}, {high:.6g}] | "
@@ -246,6 +282,12 @@ def build_report(work, catalog, variants, header):
                 "ranges.", "",
                 "| cache | kernel | quantity | accepted | raylab | ok | ncu | ncu ok |",
                 "|---|---|---|---|---|---|---|---|", *calibration, ""]
+    if spread_rows:
+        out += ["## The collector's own spread", "",
+                "A second `raylab profile` run per mode against the first: how many catalog "
+                "metrics stay within the tolerance, and how far the others moved (worst launch).",
+                "", "| variant | cache | within tolerance | moved further |", "|---|---|---|---|",
+                *spread_rows, ""]
     out += details
     if failures:
         out += ["## Past tolerance", "", *[f"- {f}" for f in failures], ""]

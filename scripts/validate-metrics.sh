@@ -4,7 +4,8 @@
 # finds them; all: L2 flushed before each pass, raylab by user replay):
 #   - every catalog metric, per kernel launch, against `ncu --metrics` (same hardware metrics,
 #     same formula): within 1% relative, or 0.5 points for percentages; ncu runs twice per mode
-#     and its own spread is reported next to each deviation;
+#     and its own spread is reported next to each deviation, and so does the collector (its
+#     second run's moves are listed apart);
 #   - the collector's pass count and metrics-pass wall time next to ncu's (reported);
 #   - timed runs with only the Activity API on within 2% of runs without it.
 # Writes a Markdown table to $OUT/metric-validation.md when $OUT is set, else to
@@ -95,6 +96,11 @@ for v in $VARIANTS; do
       # A failed calibration check exits 1 after writing its JSON: the report shows it.
       [[ $v == calibration && -s "$work/$v.$mode.raylab.json" ]] ||
       die "raylab profile failed for $v: $(tail -n 1 "$work/$v.$mode.raylab.txt")"
+    # A second run: the collector's own spread, reported beside ncu's.
+    "$RAYLAB" profile "${target[@]}" --metrics all --cache-control "$mode" \
+      --json "$work/$v.$mode.raylab2.json" >"$work/$v.$mode.raylab2.txt" ||
+      [[ $v == calibration && -s "$work/$v.$mode.raylab2.json" ]] ||
+      die "raylab profile failed for $v: $(tail -n 1 "$work/$v.$mode.raylab2.txt")"
     # The same work without any of our CUPTI (ncu must be the only CUPTI client): warm-up + one
     # frame; the frame's launches are the last ones ncu reports.
     t0=$(now)

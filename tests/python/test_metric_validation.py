@@ -240,3 +240,26 @@ def test_calibration_rows_put_ncus_reading_beside_the_collectors():
     assert rows[1][6] == pytest.approx(100 * 10 / 1020) and rows[1][7] is True
     assert math.isnan(rows[2][4]) and rows[2][5] is False  # raylab's missing reading fails
     assert rows[2][6] == 100.0 and rows[2][7] is True
+
+
+def test_the_collectors_second_run_shows_its_own_spread(tmp_path):
+    catalog = CATALOG
+    first = raylab_json([{"inst_executed": 1000, "gld_efficiency": 37.1, "ipc": 2.0}], "none")
+    second = raylab_json([{"inst_executed": 1000, "gld_efficiency": 38.0, "ipc": 2.1}], "none")
+    rows, compared = mv.own_spread(catalog, first, second)
+    assert compared == 3
+    # inst_executed did not move; gld_efficiency moved 0.9 pt (> 0.5); ipc 4.8% (> 1%).
+    assert [(m["name"], round(d, 4)) for m, _, _, _, d in rows] == [
+        ("gld_efficiency", 0.9), ("ipc", round(0.1 / 2.1, 4))]
+
+
+def test_the_report_lists_the_collectors_spread_when_it_ran_twice(tmp_path):
+    write_run(tmp_path)
+    assert "own spread" not in report(tmp_path)[1]  # one run: no section
+    for mode in mv.MODES:
+        with open(os.path.join(tmp_path, f"cuda-fixed.{mode}.raylab2.json"), "w") as f:
+            json.dump(raylab_json([ours(ipc=2.1 if mode == "all" else 2.0)], mode), f)
+    code, text = report(tmp_path)
+    assert code == 0  # the spread is reported, not judged
+    assert "| cuda-fixed | none | 3 of 3 | none |" in text
+    assert "| cuda-fixed | all | 2 of 3 | ipc 4.762% (render_fixed) |" in text
