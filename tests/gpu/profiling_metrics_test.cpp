@@ -19,6 +19,13 @@
 #include "renderers/scene/scene_json.h"
 
 namespace raylab {
+
+// gtest names a parameter by this in test listings (else "4-byte object <01-00 00-00>"); found
+// by argument-dependent lookup, so in CacheControl's namespace, not the anonymous one.
+void PrintTo(CacheControl c, std::ostream* os) {
+  *os << to_string(c);
+}
+
 namespace {
 
 #define REQUIRE_GPU()                                                                 \
