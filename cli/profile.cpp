@@ -283,6 +283,16 @@ void run_gpu(const ProfileOptions& o, const GpuWork& work, nlohmann::json& doc,
   if (!trace_reason.empty()) std::printf("\nkernel times unavailable: %s\n", trace_reason.c_str());
 }
 
+// --metrics as given: "none", or a list the catalog knows (else a usage error naming the entry).
+void check_metric_list(const std::string& metrics) {
+  if (metrics == "none") return;
+  try {
+    expand_metric_list(metrics);
+  } catch (const std::invalid_argument& e) {
+    throw UsageError(e.what());
+  }
+}
+
 void run_calibration(const ProfileOptions& o) {
   if (GpuInventory gpus = query_gpus(); gpus.devices.empty())
     throw std::runtime_error("--calibration needs a GPU: " + gpus.reason_none);
@@ -360,13 +370,7 @@ void run_profile(const ProfileOptions& o, bool metrics_given) {
   if (o.calibration) {
     if (!o.scene_file.empty() || !o.variant.empty())
       throw UsageError("--calibration runs its own kernels: it takes no --scene or --variant");
-    if (o.metrics != "none") {
-      try {
-        expand_metric_list(o.metrics);
-      } catch (const std::invalid_argument& e) {
-        throw UsageError(e.what());
-      }
-    }
+    check_metric_list(o.metrics);
     run_calibration(o);
     std::fflush(stdout);
     return;
@@ -388,13 +392,7 @@ void run_profile(const ProfileOptions& o, bool metrics_given) {
     throw std::runtime_error("variant " + o.variant +
                              " runs on the CPU: GPU metrics do not apply (run without --metrics "
                              "for its CPU counters)");
-  if (cuda && o.metrics != "none") {
-    try {
-      expand_metric_list(o.metrics);
-    } catch (const std::invalid_argument& e) {
-      throw UsageError(e.what());
-    }
-  }
+  if (cuda) check_metric_list(o.metrics);
   Scene scene;
   try {
     NvtxRange range(nvtx_names::kSceneBuild);

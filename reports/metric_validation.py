@@ -80,11 +80,15 @@ def deviation(a, b, is_percentage):
     return 0.0 if scale < 1e-12 else abs(a - b) / scale
 
 
+def tolerance(is_percentage):
+    return POINT_TOLERANCE if is_percentage else RELATIVE_TOLERANCE
+
+
 def verdict(ours, theirs, theirs2, is_percentage):
     """("yes" | "spread" | "NO", deviation, ncu's own spread)."""
     dev = deviation(ours, theirs, is_percentage)
     spread = deviation(theirs2, theirs, is_percentage)
-    limit = POINT_TOLERANCE if is_percentage else RELATIVE_TOLERANCE
+    limit = tolerance(is_percentage)
     if math.isnan(dev):
         return "NO", dev, spread
     if dev <= limit:
@@ -141,7 +145,7 @@ def read(path):
         return f.read()
 
 
-def calibration_rows(raylab, ncu_launch_list, mode):
+def calibration_rows(raylab, ncu_launch_list):
     """The calibration's checks (raylab profile --calibration) with ncu's reading of the same
     counters beside raylab's: [(kernel, quantity, low, high, ours, ok, theirs, ncu_ok)]."""
     checks = raylab.get("calibration", {}).get("checks", [])
@@ -186,8 +190,7 @@ def own_spread(catalog, first, second):
         if worst is None:
             continue
         compared += 1
-        limit = POINT_TOLERANCE if metric["is_percentage"] else RELATIVE_TOLERANCE
-        if worst[4] > limit:
+        if worst[4] > tolerance(metric["is_percentage"]):
             rows.append(worst)
     return rows, compared
 
@@ -223,7 +226,7 @@ def build_report(work, catalog, variants, header):
                     "; ".join(f"{m['name']} {fmt_dev(d, m['is_percentage'])} ({kernel})"
                               for m, kernel, _, _, d in moved) or "none") + " |")
             for kernel, quantity, low, high, ours, ok, theirs, ncu_ok in calibration_rows(
-                    raylab, ncu1, mode):
+                    raylab, ncu1):
                 calibration.append(f"| {mode} | {kernel} | {quantity} | [{low:.6g}, {high:.6g}] | "
                                    f"{fmt_num(ours)} | {'yes' if ok else 'NO'} | "
                                    f"{fmt_num(theirs)} | {'yes' if ncu_ok else 'NO'} |")

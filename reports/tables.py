@@ -369,20 +369,21 @@ def build_tables(results: Results, opts: Options | None = None) -> list[Table]:
     check_options(results, opts)
     tables: list[Table] = []
     keys = varying_keys(results.records)
-    swept = {id(r) for axis in SWEEP_AXES for g in sweep_groups(results.records, axis)
-             for r in g}
-    for g in group_points(results.records):
+    sweeps = {axis: sweep_groups(results.records, axis) for axis in SWEEP_AXES}
+    swept = {id(r) for groups in sweeps.values() for g in groups for r in g}
+    points = group_points(results.records)
+    for g in points:
         if not opts.per_point and all(id(r) in swept for r in g):
             continue
         s = slug(g[0].params, keys)
         tables.append(table2(results, g, opts, key="table2" + (f"-{s}" if s else "")))
-    for g in group_points(results.records):
+    for g in points:
         s = slug(g[0].params, keys)
         t = table1(results, g, key="table1" + (f"-{s}" if s else ""))
         if t:
             tables.append(t)
-    for axis in SWEEP_AXES:
-        for g in sweep_groups(results.records, axis):
+    for axis, groups in sweeps.items():
+        for g in groups:
             s = slug(g[0].params, [k for k in keys if k != axis])
             tables.append(sweep_table(results, g, axis, opts,
                                       key=f"sweep-{axis}" + (f"-{s}" if s else "")))

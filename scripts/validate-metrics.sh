@@ -70,6 +70,14 @@ run_ncu() {  # variant, cache mode, output stem; the target is in ${target[@]}, 
   "$NCU" --import "$stem.ncu-rep" --csv --print-units base >"$stem.csv" 2>&1 ||
     die "ncu --import failed for $stem: $(tail -n 1 "$stem.csv")"
 }
+run_raylab() {  # output stem, extra arguments; the target in ${target[@]}, mode in $mode
+  local stem=$1; shift
+  "$RAYLAB" profile "${target[@]}" --metrics all --cache-control "$mode" "$@" \
+    --json "$stem.json" >"$stem.txt" ||
+    # A failed calibration check exits 1 after writing its JSON: the report shows it.
+    [[ $v == calibration && -s "$stem.json" ]] ||
+    die "raylab profile failed for $v: $(tail -n 1 "$stem.txt")"
+}
 # The variant "calibration" is `raylab profile --calibration`: kernels of known traffic, whose
 # checks read raw counters besides the catalog's (the JSON lists them); ncu collects them too.
 calibration_hw() {
@@ -91,16 +99,8 @@ for v in $VARIANTS; do
     # Timed runs (the Activity API's overhead) once per variant, with the kernel-replay pass.
     timing=(); [[ $mode == none ]] && timing=(--timing-runs "$TIMING_RUNS")
     echo "validate-metrics: $v: raylab profile --metrics all --cache-control $mode" >&2
-    "$RAYLAB" profile "${target[@]}" --metrics all --cache-control "$mode" \
-      "${timing[@]}" --json "$work/$v.$mode.raylab.json" >"$work/$v.$mode.raylab.txt" ||
-      # A failed calibration check exits 1 after writing its JSON: the report shows it.
-      [[ $v == calibration && -s "$work/$v.$mode.raylab.json" ]] ||
-      die "raylab profile failed for $v: $(tail -n 1 "$work/$v.$mode.raylab.txt")"
-    # A second run: the collector's own spread, reported beside ncu's.
-    "$RAYLAB" profile "${target[@]}" --metrics all --cache-control "$mode" \
-      --json "$work/$v.$mode.raylab2.json" >"$work/$v.$mode.raylab2.txt" ||
-      [[ $v == calibration && -s "$work/$v.$mode.raylab2.json" ]] ||
-      die "raylab profile failed for $v: $(tail -n 1 "$work/$v.$mode.raylab2.txt")"
+    run_raylab "$work/$v.$mode.raylab" "${timing[@]}"
+    run_raylab "$work/$v.$mode.raylab2"  # a second run: the collector's own spread
     # The same work without any of our CUPTI (ncu must be the only CUPTI client): warm-up + one
     # frame; the frame's launches are the last ones ncu reports.
     t0=$(now)

@@ -233,7 +233,7 @@ def test_calibration_rows_put_ncus_reading_beside_the_collectors():
                  "hw": {"lts__t_sectors_srcunit_tex_op_read.sum": 10.0,
                         "lts__t_sectors_srcunit_tex_op_read_lookup_hit.sum": 9.0,
                         "dram__bytes_read.sum": 100.0}}]
-    rows = mv.calibration_rows(raylab, launches, "all")
+    rows = mv.calibration_rows(raylab, launches)
     assert [(r[0], r[1]) for r in rows] == [(c["kernel"], c["quantity"]) for c in checks]
     # ncu's last two launches are the calibration's; the warm-up's are skipped.
     assert rows[0][6] == 1020.0 and rows[0][7] is False  # 2% past the count
