@@ -119,7 +119,7 @@ for v in $VARIANTS; do
   fi
 done
 
-gpu=$(nvidia-smi --query-gpu=name,driver_version --format=csv,noheader 2>/dev/null | head -n 1)
+gpu=$(nvidia-smi --query-gpu=name,driver_version --format=csv,noheader 2>/dev/null | head -n 1 || true)
 header="GPU: ${gpu:-unknown}. Scene $SCENE, ${WIDTH}x${HEIGHT}, $SPP spp, depth $DEPTH. ncu with \
 --clock-control none --replay-mode kernel and the same hardware metrics, in the same order."
 mkdir -p "$(dirname "$REPORT")"
