@@ -4,6 +4,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <fstream>
 #include <functional>
 #include <iostream>
@@ -218,15 +219,22 @@ void run_gpu(const ProfileOptions& o, const GpuWork& work, nlohmann::json& doc,
   // durations would mean nothing.
   nlohmann::json timed = nlohmann::json::array();
   std::string trace_reason;
-  {
+  // RAYLAB_PROBE_NO_TRACE: the metrics pass follows the warm-up directly, as under ncu, for the
+  // L2 probes (scripts/probe-l1-carveout.sh) to see whether the trace before it moves its counts.
+  if (std::getenv("RAYLAB_PROBE_NO_TRACE")) {
+    trace_reason = "skipped (RAYLAB_PROBE_NO_TRACE)";
+  } else {
     ActivityTrace trace;
     RenderStats stats = work.run();
     doc["render_ms"] = stats.render_ms;
     if (stats.kernel_ms >= 0) doc["kernel_ms"] = stats.kernel_ms;
     if (trace.available()) {
       for (const KernelRecord& k : trace.kernels())
-        timed.push_back(
-            {{"name", k.name}, {"range", k.range}, {"duration_ms", (k.end_ns - k.start_ns) / 1e6}});
+        timed.push_back({{"name", k.name},
+                         {"range", k.range},
+                         {"duration_ms", (k.end_ns - k.start_ns) / 1e6},
+                         {"shared_memory_config_bytes", k.shared_memory_config_bytes},
+                         {"registers_per_thread", k.registers_per_thread}});
       nlohmann::json copies = nlohmann::json::array();
       for (const MemcpyRecord& m : trace.memcpys())
         copies.push_back({{"kind", m.kind},
@@ -266,15 +274,19 @@ void run_gpu(const ProfileOptions& o, const GpuWork& work, nlohmann::json& doc,
     by_name[k.name].push_back(k);
   }
   std::map<std::string, double> timed_ms;
-  for (const auto& t : timed)
+  std::map<std::string, uint32_t> carveout_bytes;
+  for (const auto& t : timed) {
     timed_ms[t["name"].get<std::string>()] += t["duration_ms"].get<double>();
+    carveout_bytes[t["name"].get<std::string>()] = t["shared_memory_config_bytes"].get<uint32_t>();
+  }
   for (const std::string& name : kernel_order) {
     const auto& launches = by_name[name];
     std::string title = "kernel " + name + " (" + std::to_string(launches.size()) +
                         (launches.size() == 1 ? " launch" : " launches");
     if (timed_ms.count(name)) {
-      char buf[64];
-      std::snprintf(buf, sizeof buf, ", %.3f ms in the timed run", timed_ms[name]);
+      char buf[96];
+      std::snprintf(buf, sizeof buf, ", %.3f ms in the timed run, %u KiB shared-memory carve-out",
+                    timed_ms[name], carveout_bytes[name] / 1024);
       title += buf;
     }
     print_table(title + ")", aggregate_metric_values(launches), metrics);

@@ -58,6 +58,8 @@ struct RawKernel {
   std::string name;
   uint64_t start = 0, end = 0;
   uint32_t correlation = 0;
+  uint32_t shared_memory_config_bytes = 0;
+  uint32_t registers_per_thread = 0;
 };
 struct RawMemcpy {
   uint8_t kind = 0;
@@ -100,8 +102,9 @@ void CUPTIAPI complete_buffer(CUcontext, uint32_t, uint8_t* buffer, size_t, size
         case CUPTI_ACTIVITY_KIND_CONCURRENT_KERNEL:
         case CUPTI_ACTIVITY_KIND_KERNEL: {
           const auto* k = reinterpret_cast<const CUpti_ActivityKernel10*>(record);
-          g_state.kernels.push_back(
-              {k->name ? short_kernel_name(k->name) : "", k->start, k->end, k->correlationId});
+          g_state.kernels.push_back({k->name ? short_kernel_name(k->name) : "", k->start, k->end,
+                                     k->correlationId, k->sharedMemoryExecuted,
+                                     k->registersPerThread});
           break;
         }
         case CUPTI_ACTIVITY_KIND_MEMCPY: {
@@ -250,7 +253,8 @@ std::vector<KernelRecord> ActivityTrace::kernels() {
   std::lock_guard<std::mutex> lock(g_state.mutex);
   for (const RawKernel& k : g_state.kernels)
     out.push_back({k.name, range_of(k.correlation), static_cast<double>(k.start),
-                   static_cast<double>(k.end)});
+                   static_cast<double>(k.end), k.shared_memory_config_bytes,
+                   k.registers_per_thread});
   g_state.kernels.clear();
   return out;
 }

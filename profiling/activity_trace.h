@@ -14,6 +14,10 @@ struct KernelRecord {
   std::string name;
   std::string range;  // innermost NVTX/raylab range; empty when launched outside any
   double start_ns = 0, end_ns = 0;
+  // How the driver set the launch up: its shared-memory carve-out of the unified L1/shared
+  // cache (what is left is L1), and the registers each thread got. Both bear on cache counts.
+  uint32_t shared_memory_config_bytes = 0;
+  uint32_t registers_per_thread = 0;
 };
 
 struct MemcpyRecord {

@@ -19,6 +19,7 @@
 #   probe-l2         scripts/probe-l2-clients.sh (the collector's and ncu's L2 counters by client)
 #   probe-layout     scripts/probe-l2-layout.sh (those counters under other memory layouts)
 #   probe-placement  scripts/probe-l2-placement.sh (the same with device memory padded)
+#   probe-carveout   scripts/probe-l1-carveout.sh (the L1/shared split each tool's launch got)
 set -uo pipefail
 cd "$(dirname "$0")/.."
 out=${OUT:-out/device-session}
@@ -62,6 +63,7 @@ run_step() {  # name, directory for its logs
     probe-l2) ensure_built "$dir" && OUT=$dir scripts/probe-l2-clients.sh "$bin" ;;
     probe-layout) ensure_built "$dir" && OUT=$dir scripts/probe-l2-layout.sh "$bin" ;;
     probe-placement) ensure_built "$dir" && OUT=$dir scripts/probe-l2-placement.sh "$bin" ;;
+    probe-carveout) ensure_built "$dir" && OUT=$dir scripts/probe-l1-carveout.sh "$bin" ;;
     *) echo "device-session: unknown step '$name'"; return 2 ;;
   esac
 }

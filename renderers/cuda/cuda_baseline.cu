@@ -3,6 +3,7 @@
 //   - double-precision leaks (Fp32DoubleLeaks: double literals and double math calls promote
 //     part of the float work to double; flop_count_dp sees them);
 //   - the framebuffer accumulated in global memory once per sample instead of once per pixel.
+#include "renderers/cuda/carveout_override.h"
 #include "renderers/cuda/paper_kernels.cuh"
 #include "renderers/cuda/recursion_stack.h"
 #include "renderers/registry.h"
@@ -42,6 +43,7 @@ class CudaBaseline final : public CudaRenderer {
  private:
   void prepare_variant(const Scene& /*scene*/) override {
     set_recursion_stack(name_, settings_.max_depth, render_baseline);
+    apply_carveout_override(render_baseline);
   }
   void launch() override {
     render_baseline<<<paper_grid(width_, height_), paper_block()>>>(

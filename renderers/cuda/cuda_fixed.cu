@@ -1,6 +1,7 @@
 // cuda-fixed: the paper's "CUDA Baseline + fixes" (section 4.3). The baseline with only its two
 // mistakes fixed: no double precision anywhere (scripts/check-no-fp64.sh checks the SASS), and
 // one framebuffer write per pixel.
+#include "renderers/cuda/carveout_override.h"
 #include "renderers/cuda/paper_kernels.cuh"
 #include "renderers/cuda/recursion_stack.h"
 #include "renderers/registry.h"
@@ -32,6 +33,7 @@ class CudaFixed final : public CudaRenderer {
  private:
   void prepare_variant(const Scene& /*scene*/) override {
     set_recursion_stack(name_, settings_.max_depth, render_fixed);
+    apply_carveout_override(render_fixed);
   }
   void launch() override {
     render_fixed<<<paper_grid(width_, height_), paper_block()>>>(

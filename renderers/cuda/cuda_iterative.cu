@@ -3,6 +3,7 @@
 // depth (1 << depth, the paper's static allocation), filled level by level (trace down), then
 // folded from the deepest level up (combine up). Every slot is visited whether its ray exists
 // or not, as in the paper: the cost of that is part of what this variant measures.
+#include "renderers/cuda/carveout_override.h"
 #include "renderers/cuda/paper_kernels.cuh"
 #include "renderers/registry.h"
 
@@ -74,6 +75,7 @@ template <int Depth>
 void launch_depth(uint32_t depth, const SceneView* scene, const PixelJob& job) {
   if constexpr (Depth <= int(kIterativeMaxDepth)) {
     if (depth == uint32_t(Depth)) {
+      apply_carveout_override(render_iterative<Depth>);
       render_iterative<Depth><<<paper_grid(job.width, job.height), paper_block()>>>(scene, job);
       RAYLAB_CUDA_CHECK_LAUNCH("render_iterative");
       return;

@@ -1,6 +1,7 @@
 // cuda-shared: the paper's section 6. At the start of each block the whole scene is copied into
 // dynamic shared memory, by one thread per block as the paper did, and every ray reads it from
 // there. A scene larger than the device's shared memory per block is refused with the sizes.
+#include "renderers/cuda/carveout_override.h"
 #include "renderers/cuda/paper_kernels.cuh"
 #include "renderers/cuda/recursion_stack.h"
 #include "renderers/registry.h"
@@ -100,6 +101,7 @@ class CudaShared final : public CudaRenderer {
     RAYLAB_CUDA_CHECK(cudaFuncSetAttribute(
         render_shared, cudaFuncAttributeMaxDynamicSharedMemorySize, int(layout_.total)));
     set_recursion_stack(name_, settings_.max_depth, render_shared);
+    apply_carveout_override(render_shared);
   }
   void launch() override {
     render_shared<<<paper_grid(width_, height_), paper_block(), layout_.total>>>(

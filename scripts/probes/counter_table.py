@@ -3,8 +3,10 @@
 Usage: counter_table.py OUT METRIC_LIST "VARIANT..." CONDITION...
 Reads OUT/VARIANT.CONDITION.raylab.json (raylab profile --json) and OUT/VARIANT.CONDITION.ncu.csv
 (ncu --csv --print-units base), takes the last launch of each, and prints one Markdown table per
-variant: a row per metric of METRIC_LIST plus two derived hit rates, a column per tool and
-condition. A file that is missing or failed gives "n/a" cells; the raylab .txt log says why.
+variant: a row per metric of METRIC_LIST plus two derived hit rates and the launch's
+shared-memory carve-out (raylab's timed run; ncu's launch__shared_mem_config_size, when the
+probe asked ncu for it), a column per tool and condition. A file that is missing or failed gives
+"n/a" cells; the raylab .txt log says why.
 """
 
 import json
@@ -20,6 +22,7 @@ DERIVED = {
     "L2 TEX read hit %": ("lts__t_sectors_srcunit_tex_op_read_lookup_hit.sum",
                           "lts__t_sectors_srcunit_tex_op_read.sum"),
 }
+CARVEOUT = "shared-memory carve-out (bytes)"
 
 
 def with_derived(values):
@@ -31,10 +34,15 @@ def with_derived(values):
 
 def raylab_values(path):
     try:
-        kernel = json.load(open(path))["metrics"]["kernels"][-1]["values"]
+        doc = json.load(open(path))
+        kernel = doc["metrics"]["kernels"][-1]["values"]
     except (OSError, KeyError, IndexError, ValueError):
         return {}
-    return with_derived({n: kernel[n]["value"] for n in kernel})
+    values = with_derived({n: kernel[n]["value"] for n in kernel})
+    timed = doc.get("kernels_timed") or [{}]  # empty when the probe skipped the trace
+    if "shared_memory_config_bytes" in timed[-1]:
+        values[CARVEOUT] = timed[-1]["shared_memory_config_bytes"]
+    return values
 
 
 def ncu_values(path):
@@ -42,7 +50,12 @@ def ncu_values(path):
         launches = ncu_launches(open(path, errors="replace").read())
     except OSError:
         return {}
-    return with_derived(dict(launches[-1]["hw"])) if launches else {}
+    if not launches:
+        return {}
+    values = with_derived(dict(launches[-1]["hw"]))
+    if "launch__shared_mem_config_size" in values:
+        values[CARVEOUT] = values["launch__shared_mem_config_size"]
+    return values
 
 
 def main():
@@ -58,7 +71,7 @@ def main():
                 columns.append((f"ncu {c}", ncu_values(f"{out}/{v}.{c}.ncu.csv")))
         print(f"## {v}\n\n| metric | " + " | ".join(t for t, _ in columns) + " |")
         print("|---" * (len(columns) + 1) + "|")
-        for m in names + list(DERIVED):
+        for m in names + list(DERIVED) + [CARVEOUT]:
             cells = [values.get(m) for _, values in columns]
             print(f"| {m} | " + " | ".join("n/a" if c is None else f"{c:.6g}" for c in cells)
                   + " |")

@@ -147,6 +147,10 @@ TEST_P(PaperVariant, ActivityTraceAttributesKernelsToTheRenderRange) {
   ASSERT_FALSE(kernels.empty());
   for (const KernelRecord& k : kernels) {
     EXPECT_GT(k.end_ns, k.start_ns) << k.name;
+    // The launch's set-up as the driver made it: every kernel has registers, and the driver
+    // reserves shared memory for each block even when the kernel declares none.
+    EXPECT_GT(k.registers_per_thread, 0u) << k.name;
+    EXPECT_GT(k.shared_memory_config_bytes, 0u) << k.name;
     EXPECT_NE(k.range.find("render"), std::string::npos)
         << k.name << " ran in range '" << k.range << "'";
   }
