@@ -60,14 +60,17 @@ class SceneCache {
   explicit SceneCache(const ExperimentSpec& spec) : spec_(spec) {}
 
   // Throws std::runtime_error naming the scene. A scene that failed once fails again at once.
-  const Scene& get(const Point& p, bool& changed) {
+  // build_ms: the generation or load time when this point built the scene, else negative.
+  const Scene& get(const Point& p, bool& changed, double& build_ms) {
     std::string key = scene_key(spec_, p);
     changed = key != key_;
+    build_ms = -1;
     if (changed) {
       key_ = key;
       scene_.reset();
       error_.clear();
       const SceneSpec& s = spec_.scenes.at(p.scene_index);
+      const auto start = Clock::now();
       try {
         if (s.generated())
           scene_ = std::make_unique<Scene>(generate_paper_scene(*p.spheres, s.scene_seed));
@@ -76,6 +79,7 @@ class SceneCache {
       } catch (const std::exception& e) {
         error_ = "scene " + s.name + ": " + e.what();
       }
+      build_ms = ms_since(start);
     }
     if (!scene_) throw std::runtime_error(error_);
     return *scene_;
@@ -139,7 +143,9 @@ json run_point(const Point& p, PointContext& ctx) {
     rec["device"] = cuda ? "cuda" : "cpu";
     if (cuda && !ctx.gpu_name.empty()) rec["gpu"] = ctx.gpu_name;
     bool scene_changed = false;
-    const Scene& scene = ctx.scenes.get(p, scene_changed);
+    double scene_ms = -1;
+    const Scene& scene = ctx.scenes.get(p, scene_changed, scene_ms);
+    if (scene_ms >= 0) rec["scene_ms"] = scene_ms;
     if (scene_changed) ctx.references.forget_in_memory();
     rec["scene_features"] = describe_features(scene.features());
     check_supported(info, scene, p.settings);
@@ -270,6 +276,7 @@ json empty_record(const ExperimentSpec& spec, const Point& p) {
           {"device", nullptr},
           {"gpu", nullptr},
           {"scene_features", nullptr},
+          {"scene_ms", nullptr},
           {"prepare_ms", nullptr},
           {"timing", nullptr},
           {"rays", nullptr},

@@ -249,7 +249,7 @@ def _record(i: int, raw: Any) -> Record:
             kernel = _stats(f"{where}.timing", timing, "kernel_ms", required=False)
         except ResultsError:
             wall = kernel = None  # a failed record keeps what it had; don't trust partial timing
-    for key in ("rays", "rays_per_second", "prepare_ms"):
+    for key in ("rays", "rays_per_second", "scene_ms", "prepare_ms"):
         if raw.get(key) is not None and not _is_number(raw[key]):
             raise ResultsError(f"{where}.{key}: must be a number")
     for key in ("error_vs_same_seed", "error_vs_converged"):

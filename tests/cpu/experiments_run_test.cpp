@@ -75,6 +75,15 @@ TEST_F(RunTest, SmallSweepEndToEnd) {
     EXPECT_GT(r["error_vs_converged"]["rmse"].get<double>(),
               r["error_vs_same_seed"]["rmse"].get<double>());
   }
+  // Points come grouped by scene: each of the two scenes is generated once, and its time is on
+  // the point that generated it.
+  int scenes_built = 0;
+  for (const json& r : doc["records"]) {
+    if (r["scene_ms"].is_null()) continue;
+    ++scenes_built;
+    EXPECT_GE(r["scene_ms"].get<double>(), 0) << r["id"];
+  }
+  EXPECT_EQ(scenes_built, 2);
   // References are cached beside the results: 2 scenes x (2 same-seed + 1 converged).
   size_t cached = 0;
   for (const auto& e : fs::directory_iterator(dir_ / "out" / "tiny.refs"))

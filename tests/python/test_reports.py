@@ -95,6 +95,7 @@ def test_jsonl_with_a_half_written_last_line_keeps_the_rest(tmp_path):
     (lambda d: d["records"][1].update(status="failed", error=None), "records[1].error"),
     (lambda d: d["records"][1].update(id=d["records"][0]["id"]), "records[1].id: duplicate"),
     (lambda d: d["records"][2].update(rays_per_second="many"), "records[2].rays_per_second"),
+    (lambda d: d["records"][3].update(scene_ms="slow"), "records[3].scene_ms"),
 ])
 def test_invalid_files_name_the_field(tmp_path, mutate, field):
     doc = fixture_doc()
