@@ -10,9 +10,10 @@ before each pass), the work directory holds
   VARIANT.MODE.walls         seconds of a plain run and of the first ncu run
 and catalog.json is `raylab profile --list-metrics --json`. Every catalog metric is evaluated
 from ncu's hardware values with the catalog's own formula and compared per launch: within 1%
-relative, or 0.5 points for percentages. Where ncu's two runs differ by more than that (metrics
-that depend on what the caches hold), raylab also passes when it is no further from ncu's first
-run than ncu's second run is ("spread"). Exit status 1 when anything is past tolerance.
+relative, or 0.5 points for percentages. Where a tool's two runs differ by more than that (metrics
+that depend on what the caches hold, or on clocks), raylab also passes when it is no further from
+ncu's first run than the larger of the two tools' own spreads ("spread"). Exit status 1 when
+anything is past tolerance.
 """
 
 import argparse
@@ -84,24 +85,28 @@ def tolerance(is_percentage):
     return POINT_TOLERANCE if is_percentage else RELATIVE_TOLERANCE
 
 
-def verdict(ours, theirs, theirs2, is_percentage):
-    """("yes" | "spread" | "NO", deviation, ncu's own spread)."""
+def verdict(ours, ours2, theirs, theirs2, is_percentage):
+    """("yes" | "spread" | "NO", deviation, ncu's own spread, the collector's own spread).
+    Past the tolerance, a deviation no larger than the larger of the two tools' own run-to-run
+    spreads cannot be told from noise: marked "spread". A spread is NaN without a second run."""
     dev = deviation(ours, theirs, is_percentage)
     spread = deviation(theirs2, theirs, is_percentage)
+    own = deviation(ours2, ours, is_percentage)
     limit = tolerance(is_percentage)
     if math.isnan(dev):
-        return "NO", dev, spread
+        return "NO", dev, spread, own
     if dev <= limit:
-        return "yes", dev, spread
-    if not math.isnan(spread) and dev <= spread:
-        return "spread", dev, spread
-    return "NO", dev, spread
+        return "yes", dev, spread, own
+    noise = max((x for x in (spread, own) if not math.isnan(x)), default=math.nan)
+    if not math.isnan(noise) and dev <= noise:
+        return "spread", dev, spread, own
+    return "NO", dev, spread, own
 
 
-def compare_mode(catalog, raylab, ncu1, ncu2):
-    """Per catalog metric, the worst launch: (metric, kernel, ours, theirs, verdict, dev, spread),
-    plus a list of failures. raylab's launches are matched with ncu's last ones (ncu also sees
-    the warm-up frame)."""
+def compare_mode(catalog, raylab, ncu1, ncu2, raylab2=None):
+    """Per catalog metric, the worst launch: (metric, kernel, ours, theirs, verdict, dev, spread,
+    own spread), plus a list of failures. raylab's launches are matched with ncu's last ones (ncu
+    also sees the warm-up frame); `raylab2`, the collector's second run, with raylab's."""
     kernels = raylab.get("metrics", {}).get("kernels", [])
     failures = []
     if not kernels or len(ncu1) < len(kernels):
@@ -109,20 +114,25 @@ def compare_mode(catalog, raylab, ncu1, ncu2):
         return [], failures
     first = ncu1[len(ncu1) - len(kernels):]
     second = ncu2[len(ncu2) - len(kernels):] if len(ncu2) >= len(kernels) else first
+    again = (raylab2 or {}).get("metrics", {}).get("kernels", [])
+    if len(again) != len(kernels):
+        again = [{"values": {}}] * len(kernels)
     rows = []
     for metric in catalog:
         results = []
-        for k, n1, n2 in zip(kernels, first, second):
+        for k, k2, n1, n2 in zip(kernels, again, first, second):
             value = k["values"].get(metric["name"], {}).get("value")
+            value2 = k2["values"].get(metric["name"], {}).get("value")
             ours = math.nan if value is None else float(value)
+            ours2 = math.nan if value2 is None else float(value2)
             try:
                 theirs, theirs2 = evaluate(metric["formula"], n1["hw"]), evaluate(metric["formula"], n2["hw"])
             except KeyError:
                 theirs = theirs2 = math.nan
-            v, dev, spread = verdict(ours, theirs, theirs2, metric["is_percentage"])
+            v, dev, spread, own = verdict(ours, ours2, theirs, theirs2, metric["is_percentage"])
             # Failing launches first, then the largest deviation.
             results.append((v == "NO", math.inf if math.isnan(dev) else dev,
-                            (metric, k["name"], ours, theirs, v, dev, spread)))
+                            (metric, k["name"], ours, theirs, v, dev, spread, own)))
         row = max(results, key=lambda r: (r[0], r[1]))[2]
         if row[4] == "NO":
             failures.append(f"{metric['name']}: raylab {row[2]:.6g} against ncu {row[3]:.6g}")
@@ -198,9 +208,10 @@ def own_spread(catalog, first, second):
 def build_report(work, catalog, variants, header):
     out = ["# Metric validation: raylab's CUPTI collector against Nsight Compute", "", header, "",
            f"Tolerance: 1% relative, 0.5 points for percentages; Activity API overhead <= "
-           f"{OVERHEAD_LIMIT_PCT:g}%. Each cache mode ran ncu twice. Where ncu's two runs differ "
-           f"by more than the tolerance, raylab passes when it is no further from ncu's first run "
-           f"than ncu's second run is (marked 'spread').", "",
+           f"{OVERHEAD_LIMIT_PCT:g}%. Each cache mode ran ncu twice, and the collector twice "
+           f"where the spread columns say so. Past the tolerance, raylab passes when its "
+           f"deviation from ncu's first run is no larger than either tool's own run-to-run "
+           f"spread (marked 'spread'): such a deviation cannot be told from noise.", "",
            "Modes:", *[f"- `{m}`: {MODE_TITLES[m]}" for m in MODES], ""]
     summary = ["| variant | cache | launches | raylab passes | ncu passes | raylab metrics pass (ms) "
                "| ncu run minus plain run (ms) | median ms without trace | with trace | overhead | "
@@ -214,12 +225,12 @@ def build_report(work, catalog, variants, header):
             ncu2 = ncu_launches(read(f"{work}/{v}.{mode}.ncu2.csv"))
             passes = ncu_passes(read(f"{work}/{v}.{mode}.ncu1.log"))
             plain_s, ncu_s = (float(x) for x in read(f"{work}/{v}.{mode}.walls").split())
-            rows, fails = compare_mode(catalog, raylab, ncu1, ncu2)
-            compared[mode] = rows
             try:
                 second = json.loads(read(f"{work}/{v}.{mode}.raylab2.json"))
             except OSError:
                 second = None
+            rows, fails = compare_mode(catalog, raylab, ncu1, ncu2, second)
+            compared[mode] = rows
             if second is not None:
                 moved, count = own_spread(catalog, raylab, second)
                 spread_rows.append(f"| {v} | {mode} | {count - len(moved)} of {count} | " + (
@@ -253,11 +264,12 @@ def build_report(work, catalog, variants, header):
                 f"{passes if passes is not None else '?'} | {m.get('collection_ms', math.nan):.1f} | "
                 f"{(ncu_s - plain_s) * 1000:.1f} | {' | '.join(timing_cells)} | {len(fails)} |")
         details += [f"## {v}", "", "Worst launch per metric; deviation is raylab against ncu's first "
-                    "run, spread is ncu's second run against its first.", "",
+                    "run; ncu spread is ncu's second run against its first, raylab spread the "
+                    "collector's second run against its first (n/a: one run).", "",
                     "| metric | unit | kernel | " + " | ".join(
-                        f"{m}: raylab | {m}: ncu | {m}: deviation | {m}: ncu spread | {m}: ok"
-                        for m in MODES) + " |",
-                    "|---|---|---|" + "---|" * (5 * len(MODES))]
+                        f"{m}: raylab | {m}: ncu | {m}: deviation | {m}: ncu spread | "
+                        f"{m}: raylab spread | {m}: ok" for m in MODES) + " |",
+                    "|---|---|---|" + "---|" * (6 * len(MODES))]
         by_name = {mode: {r[0]["name"]: r for r in compared[mode]} for mode in MODES}
         for metric in catalog:
             cells = []
@@ -265,12 +277,12 @@ def build_report(work, catalog, variants, header):
             for mode in MODES:
                 row = by_name[mode].get(metric["name"])
                 if row is None:
-                    cells.append("n/a | n/a | n/a | n/a | NO")
+                    cells.append("n/a | n/a | n/a | n/a | n/a | NO")
                     continue
-                _, kernel, ours, theirs, ok, dev, spread = row
+                _, kernel, ours, theirs, ok, dev, spread, own = row
                 pct = metric["is_percentage"]
                 cells.append(f"{fmt_num(ours)} | {fmt_num(theirs)} | {fmt_dev(dev, pct)} | "
-                             f"{fmt_dev(spread, pct)} | {ok}")
+                             f"{fmt_dev(spread, pct)} | {fmt_dev(own, pct)} | {ok}")
             details.append(f"| {metric['name']} | {metric['unit']} | {kernel} | "
                            + " | ".join(cells) + " |")
         details.append("")

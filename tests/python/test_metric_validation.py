@@ -113,16 +113,16 @@ def test_a_count_past_one_percent_fails(tmp_path):
     code, text = report(tmp_path)
     assert code == 1
     assert "cuda-fixed, cache all: inst_executed: raylab 1020 against ncu 1000" in text
-    assert "| inst_executed | count | render_fixed | 1000 | 1000 | 0.000% | 0.000% | yes | " \
-           "1020 | 1000 | 1.961% | 0.000% | NO |" in text
+    assert "| inst_executed | count | render_fixed | 1000 | 1000 | 0.000% | 0.000% | n/a | yes | " \
+           "1020 | 1000 | 1.961% | 0.000% | n/a | NO |" in text
 
 
 def test_percentages_are_compared_in_points(tmp_path):
     write_run(tmp_path, raylab={"none": ours(eff=37.5), "all": ours(eff=37.7)})
     code, text = report(tmp_path)
     assert code == 1
-    assert "0.400 pt | 0.000 pt | yes" in text
-    assert "0.600 pt | 0.000 pt | NO" in text
+    assert "0.400 pt | 0.000 pt | n/a | yes" in text
+    assert "0.600 pt | 0.000 pt | n/a | NO" in text
 
 
 def test_within_ncus_own_spread_is_marked_spread(tmp_path):
@@ -131,7 +131,42 @@ def test_within_ncus_own_spread_is_marked_spread(tmp_path):
               ncu2={"none": [hw(inst=7.0), hw(inst=1050.0)]})
     code, text = report(tmp_path)
     assert code == 0
-    assert "| inst_executed | count | render_fixed | 1030 | 1000 | 2.913% | 4.762% | spread |" in text
+    assert "| inst_executed | count | render_fixed | 1030 | 1000 | 2.913% | 4.762% | n/a | spread |" \
+        in text
+
+
+def write_second_run(work, values_per_mode, variant="cuda-fixed"):
+    for mode in mv.MODES:
+        with open(os.path.join(work, f"{variant}.{mode}.raylab2.json"), "w") as f:
+            json.dump(raylab_json([values_per_mode.get(mode, ours())], mode), f)
+
+
+def test_within_the_collectors_own_spread_is_marked_spread(tmp_path):
+    # ncu agrees with itself; the collector's two runs are 4% apart and it is 3% off ncu: a
+    # deviation that size is the collector's noise, and the table shows whose spread it was.
+    write_run(tmp_path, raylab={"none": ours(inst=1030.0, ipc=2.06)})
+    write_second_run(tmp_path, {"none": ours(inst=990.0, ipc=1.98)})
+    code, text = report(tmp_path)
+    assert code == 0
+    assert "| inst_executed | count | render_fixed | 1030 | 1000 | 2.913% | 0.000% | 3.883% | " \
+           "spread |" in text
+
+
+def test_past_the_collectors_own_spread_fails(tmp_path):
+    write_run(tmp_path, raylab={"none": ours(inst=1080.0, ipc=2.16)})
+    write_second_run(tmp_path, {"none": ours(inst=1070.0, ipc=2.14)})
+    code, text = report(tmp_path)
+    assert code == 1
+    assert "| 1080 | 1000 | 7.407% | 0.000% | 0.926% | NO |" in text
+
+
+def test_verdict_takes_the_larger_spread_and_ignores_a_missing_one():
+    nan = math.nan
+    assert mv.verdict(103.0, nan, 100.0, 105.0, False)[0] == "spread"    # ncu's 4.8%
+    assert mv.verdict(103.0, 107.0, 100.0, 100.0, False)[0] == "spread"  # the collector's 3.7%
+    assert mv.verdict(103.0, nan, 100.0, 100.0, False)[0] == "NO"
+    assert mv.verdict(100.5, nan, 100.0, nan, False)[0] == "yes"
+    assert mv.verdict(nan, 100.0, 100.0, 100.0, False)[0] == "NO"      # no reading of ours
 
 
 def test_past_both_tolerance_and_spread_fails(tmp_path):
