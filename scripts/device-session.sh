@@ -20,6 +20,7 @@
 #   probe-layout     scripts/probe-l2-layout.sh (those counters under other memory layouts)
 #   probe-placement  scripts/probe-l2-placement.sh (the same with device memory padded)
 #   probe-carveout   scripts/probe-l1-carveout.sh (the L1/shared split each tool's launch got)
+#   probe-in-ncu     scripts/probe-in-ncu.sh (both tools counting one process)
 set -uo pipefail
 cd "$(dirname "$0")/.."
 out=${OUT:-out/device-session}
@@ -64,6 +65,7 @@ run_step() {  # name, directory for its logs
     probe-layout) ensure_built "$dir" && OUT=$dir scripts/probe-l2-layout.sh "$bin" ;;
     probe-placement) ensure_built "$dir" && OUT=$dir scripts/probe-l2-placement.sh "$bin" ;;
     probe-carveout) ensure_built "$dir" && OUT=$dir scripts/probe-l1-carveout.sh "$bin" ;;
+    probe-in-ncu) ensure_built "$dir" && OUT=$dir scripts/probe-in-ncu.sh "$bin" ;;
     *) echo "device-session: unknown step '$name'"; return 2 ;;
   esac
 }
