@@ -118,15 +118,17 @@ RenderStats CalibrationWork::run() {
   cudaEventRecord(stop);
   cudaError_t launched = cudaGetLastError();
   cudaError_t finished = cudaEventSynchronize(stop);
+  stats.render_ms = ms_since(t0);
+  float kernel_ms = 0;
+  if (launched == cudaSuccess && finished == cudaSuccess)
+    cudaEventElapsedTime(&kernel_ms, start, stop);
+  stats.kernel_ms = kernel_ms;
+  // Destroyed before a failure is thrown, so a failed pass leaks no events.
+  cudaEventDestroy(start);
+  cudaEventDestroy(stop);
   if (launched != cudaSuccess || finished != cudaSuccess)
     throw std::runtime_error(
         failure("the calibration kernels", launched != cudaSuccess ? launched : finished));
-  stats.render_ms = ms_since(t0);
-  float kernel_ms = 0;
-  cudaEventElapsedTime(&kernel_ms, start, stop);
-  stats.kernel_ms = kernel_ms;
-  cudaEventDestroy(start);
-  cudaEventDestroy(stop);
   return stats;
 }
 

@@ -13,20 +13,19 @@ set -uo pipefail
 cd "$(dirname "$0")/.."
 . scripts/probes/l2-probe-setup.sh
 l2_probe_setup probe-in-ncu scripts/probes/l2-layout-metrics.txt "${1:-build/gpu/raylab}"
-ncu_args=(--metrics "$metrics" --clock-control none --cache-control none --replay-mode kernel
-          --csv --print-units base)
 for v in $variants; do
   echo "probe-in-ncu: $v" >&2
   "$bin" profile "${settings[@]}" --variant "$v" --metrics "$metrics" \
     --json "$out/$v.alone.raylab.json" >"$out/$v.alone.raylab.txt" 2>&1
-  ncu "${ncu_args[@]}" "$bin" profile "${settings[@]}" --variant "$v" --metrics none \
-    >"$out/$v.alone.ncu.csv" 2>&1
+  ncu --metrics "$metrics" --cache-control none "${ncu_args[@]}" "$bin" profile \
+    "${settings[@]}" --variant "$v" --metrics none >"$out/$v.alone.ncu.csv" 2>&1
   # One process: ncu's rows are the warm-up launch's, the JSON the next launch's.
-  RAYLAB_PROBE_NO_SUBSCRIBE=1 RAYLAB_PROBE_NO_TRACE=1 ncu "${ncu_args[@]}" --launch-count 1 \
+  RAYLAB_PROBE_NO_SUBSCRIBE=1 RAYLAB_PROBE_NO_TRACE=1 \
+    ncu --metrics "$metrics" --cache-control none "${ncu_args[@]}" --launch-count 1 \
     "$bin" profile "${settings[@]}" --variant "$v" --metrics "$metrics" \
     --json "$out/$v.shared.raylab.json" >"$out/$v.shared.ncu.csv" 2>&1
   cp "$out/$v.shared.ncu.csv" "$out/$v.shared.raylab.txt"  # the collector's messages are in it
-  grep -m3 -i "error\|unavailable\|metrics unavailable" "$out/$v.shared.ncu.csv" >&2
+  grep -m3 -i "error\|unavailable" "$out/$v.shared.ncu.csv" >&2
 done
 /usr/bin/python3 scripts/probes/counter_table.py "$out" scripts/probes/l2-layout-metrics.txt \
   "$variants" alone shared | tee "$out/probe-in-ncu.md"

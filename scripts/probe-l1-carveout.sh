@@ -25,9 +25,9 @@ for v in $variants; do
     env $envs "$bin" profile "${settings[@]}" --variant "$v" --metrics "$metrics" \
       --json "$out/$v.$name.raylab.json" >"$out/$v.$name.raylab.txt" 2>&1
     [ "$name" = notrace ] && continue
-    env $envs ncu --metrics "$metrics,launch__shared_mem_config_size" --clock-control none \
-      --cache-control none --replay-mode kernel --csv --print-units base "$bin" profile \
-      "${settings[@]}" --variant "$v" --metrics none >"$out/$v.$name.ncu.csv" 2>&1
+    env $envs ncu --metrics "$metrics,launch__shared_mem_config_size" --cache-control none \
+      "${ncu_args[@]}" "$bin" profile "${settings[@]}" --variant "$v" --metrics none \
+      >"$out/$v.$name.ncu.csv" 2>&1
   done
 done
 /usr/bin/python3 scripts/probes/counter_table.py "$out" scripts/probes/l2-layout-metrics.txt \

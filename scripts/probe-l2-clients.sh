@@ -19,37 +19,12 @@ for v in $variants; do
     echo "probe-l2-clients: $v, cache control $mode" >&2
     "$bin" profile "${settings[@]}" --variant "$v" --metrics "$metrics" --cache-control "$mode" \
       --json "$out/$v.$mode.raylab.json" >"$out/$v.$mode.raylab.txt" 2>&1
-    ncu --metrics "$metrics" --clock-control none --cache-control "$mode" --replay-mode kernel \
-      --csv --print-units base "$bin" profile "${settings[@]}" --variant "$v" --metrics none \
-      >"$out/$v.$mode.ncu.csv" 2>&1
+    ncu --metrics "$metrics" --cache-control "$mode" "${ncu_args[@]}" "$bin" profile \
+      "${settings[@]}" --variant "$v" --metrics none >"$out/$v.$mode.ncu.csv" 2>&1
   done
-  ncu --metrics "$metrics" --clock-control none --cache-control none --replay-mode kernel \
-    --csv --print-units base "$bin" render "${settings[@]}" --variant "$v" -o "$out/$v.png" \
-    >"$out/$v.render.ncu.csv" 2>&1
+  ncu --metrics "$metrics" --cache-control none "${ncu_args[@]}" "$bin" render "${settings[@]}" \
+    --variant "$v" -o "$out/$v.png" >"$out/$v.render.ncu.csv" 2>&1
 done
-/usr/bin/python3 - "$out" $variants <<'PY' | tee "$out/probe-l2-clients.md"
-import json, os, sys
-sys.path.insert(0, "reports")
-from metric_validation import ncu_launches
-out, *variants = sys.argv[1:]
-names = [l.strip() for l in open("scripts/probes/l2-client-metrics.txt") if l.strip() and not l.startswith("#")]
-for v in variants:
-    print(f"## {v}\n\n| metric | raylab none | ncu none | raylab all | ncu all | ncu on render |\n"
-          "|---|---|---|---|---|---|")
-    cols = {}
-    for mode in ("none", "all"):
-        try:
-            k = json.load(open(f"{out}/{v}.{mode}.raylab.json"))["metrics"]["kernels"][-1]["values"]
-            cols[("raylab", mode)] = {n: k[n]["value"] for n in k}
-        except (OSError, KeyError, IndexError, ValueError) as e:
-            cols[("raylab", mode)] = {}
-        launches = ncu_launches(open(f"{out}/{v}.{mode}.ncu.csv", errors="replace").read())
-        cols[("ncu", mode)] = launches[-1]["hw"] if launches else {}
-    launches = ncu_launches(open(f"{out}/{v}.render.ncu.csv", errors="replace").read())
-    render = launches[-1]["hw"] if launches else {}
-    for n in names:
-        cells = [cols[(tool, mode)].get(n) for mode in ("none", "all") for tool in ("raylab", "ncu")]
-        cells.append(render.get(n))
-        print(f"| {n} | " + " | ".join("n/a" if c is None else f"{c:.6g}" for c in cells) + " |")
-    print()
-PY
+# Columns: each tool in each cache mode, then ncu on the render ("ncu render").
+/usr/bin/python3 scripts/probes/counter_table.py "$out" scripts/probes/l2-client-metrics.txt \
+  "$variants" none all render | tee "$out/probe-l2-clients.md"

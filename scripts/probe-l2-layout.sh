@@ -25,9 +25,8 @@ for v in $variants; do
     echo "probe-l2-layout: $v, $name" >&2
     env $envs RAYLAB_VERBOSE=1 "$bin" profile "${settings[@]}" --variant "$v" --metrics "$metrics" \
       --json "$out/$v.$name.raylab.json" >"$out/$v.$name.raylab.txt" 2>&1
-    env $envs ncu --metrics "$metrics" --clock-control none --cache-control none \
-      --replay-mode kernel --csv --print-units base "$bin" profile "${settings[@]}" \
-      --variant "$v" --metrics none >"$out/$v.$name.ncu.csv" 2>&1
+    env $envs ncu --metrics "$metrics" --cache-control none "${ncu_args[@]}" "$bin" profile \
+      "${settings[@]}" --variant "$v" --metrics none >"$out/$v.$name.ncu.csv" 2>&1
   done
 done
 /usr/bin/python3 scripts/probes/counter_table.py "$out" scripts/probes/l2-layout-metrics.txt \

@@ -18,12 +18,11 @@ l2_probe_setup probe-l2-placement scripts/probes/l2-layout-metrics.txt "${1:-bui
 pads=${PADS_MB:-"0 64 512 4096"}
 pad_lib=$(realpath "$out")/device_pad.so
 cuda_home=${CUDA_HOME:-/usr/local/cuda}
-# Linked against the toolkit's link-time libcuda (lib64/stubs); the driver's libcuda.so.1 is the
-# one loaded at run time.
+# Linked against the toolkit's link-time libcuda, which CUDA ships in lib64/stubs (that is the
+# directory's name, not a placeholder); the driver's libcuda.so.1 is the one loaded at run time.
 g++ -O2 -shared -fPIC -I"$cuda_home/include" -o "$pad_lib" scripts/probes/device_pad.cpp \
   -L"$cuda_home/lib64/stubs" -lcuda ||
   { echo "probe-l2-placement: cannot build $pad_lib (g++ and $cuda_home/include needed)" >&2; exit 2; }
-ncu_args=(--clock-control none --cache-control none --replay-mode kernel)
 # The pad goes to raylab only: ncu's front end must not load it, and ncu's own injection library
 # is already in LD_PRELOAD when the target starts, so the pad is appended to it there.
 with_pad=(sh -c 'LD_PRELOAD="${LD_PRELOAD:+$LD_PRELOAD:}$PAD_LIB" exec "$@"' sh)
@@ -36,7 +35,7 @@ for v in $variants; do
     export RAYLAB_PROBE_PAD_MB=$mb
     "${with_pad[@]}" "$bin" profile "${settings[@]}" --variant "$v" --metrics "$metrics" \
       --json "$out/$v.pad$mb.raylab.json" >"$out/$v.pad$mb.raylab.txt" 2>&1
-    ncu --metrics "$metrics" "${ncu_args[@]}" --csv --print-units base "${with_pad[@]}" \
+    ncu --metrics "$metrics" --cache-control none "${ncu_args[@]}" "${with_pad[@]}" \
       "$bin" profile "${settings[@]}" --variant "$v" --metrics none >"$out/$v.pad$mb.ncu.csv" 2>&1
   done
   unset RAYLAB_PROBE_PAD_MB

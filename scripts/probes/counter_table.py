@@ -1,4 +1,5 @@
-"""Side-by-side table of raw counters for the L2 probes (probe-l2-layout.sh, probe-l2-placement.sh).
+"""Side-by-side table of raw counters for the L2 probes (scripts/probe-l2-*.sh, probe-l1-carveout.sh,
+probe-in-ncu.sh).
 
 Usage: counter_table.py OUT METRIC_LIST "VARIANT..." CONDITION...
 Reads OUT/VARIANT.CONDITION.raylab.json (raylab profile --json) and OUT/VARIANT.CONDITION.ncu.csv
@@ -6,7 +7,7 @@ Reads OUT/VARIANT.CONDITION.raylab.json (raylab profile --json) and OUT/VARIANT.
 variant: a row per metric of METRIC_LIST plus two derived hit rates and the launch's
 shared-memory carve-out (raylab's timed run; ncu's launch__shared_mem_config_size, when the
 probe asked ncu for it), a column per tool and condition. A file that is missing or failed gives
-"n/a" cells; the raylab .txt log says why.
+"n/a" cells (the raylab .txt log says why); a row with no value in any column is left out.
 """
 
 import json
@@ -73,6 +74,8 @@ def main():
         print("|---" * (len(columns) + 1) + "|")
         for m in names + list(DERIVED) + [CARVEOUT]:
             cells = [values.get(m) for _, values in columns]
+            if all(c is None for c in cells):
+                continue  # a derived row whose counters this probe did not ask for
             print(f"| {m} | " + " | ".join("n/a" if c is None else f"{c:.6g}" for c in cells)
                   + " |")
         print()
