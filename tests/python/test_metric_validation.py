@@ -298,3 +298,52 @@ def test_the_report_lists_the_collectors_spread_when_it_ran_twice(tmp_path):
     assert code == 0  # the spread is reported, not judged
     assert "| cuda-fixed | none | 3 of 3 | none |" in text
     assert "| cuda-fixed | all | 2 of 3 | ipc 4.762% (render_fixed) |" in text
+
+
+def write_one_process_run(work, overhead_alone=0.1, passes_alone=4):
+    """PROCESSES=one: raylab.json is the collector's run beside ncu (launches unnamed, no timed
+    runs), raylab.alone.json its run alone; ncu1.csv holds only the warm-up frame's launch."""
+    write_run(work, ncu1={m: [hw()] for m in mv.MODES})
+    for mode in mv.MODES:
+        stem = os.path.join(work, f"cuda-fixed.{mode}")
+        beside = raylab_json([ours()], mode)
+        beside.pop("timing", None)
+        beside["metrics"]["collection_ms"] = 99.0
+        for k in beside["metrics"]["kernels"]:
+            k["name"] = f"kernel #{k['launch']}"
+        with open(f"{stem}.raylab.json", "w") as f:
+            json.dump(beside, f)
+        alone = raylab_json([ours(inst=5.0)], mode, overhead_alone)
+        alone["metrics"]["passes"] = passes_alone
+        with open(f"{stem}.raylab.alone.json", "w") as f:
+            json.dump(alone, f)
+
+
+def test_one_process_compares_the_collector_beside_ncu_with_its_names_and_timing_alone(tmp_path):
+    write_one_process_run(tmp_path)
+    code, text = report(tmp_path)
+    # The values compared are the ones beside ncu (the alone run's inst=5 would fail).
+    assert code == 0, text
+    # Pass count, metrics-pass time and timed runs are the alone run's.
+    assert "| cuda-fixed | none | 1 | 4 | 3 | 10.0 | 2500.0 | 90.000 | 90.100 | +0.10% | 0 |" in text
+    # Launches are named as in the alone run, not "kernel #0".
+    assert "| inst_executed | count | render_fixed |" in text
+    assert "kernel #" not in text
+
+
+def test_one_process_takes_the_activity_overhead_from_the_alone_run(tmp_path):
+    write_one_process_run(tmp_path, overhead_alone=3.0)
+    code, text = report(tmp_path)
+    assert code == 1
+    assert "cuda-fixed: Activity API overhead 3.00% > 2%" in text
+
+
+def test_launches_keep_their_names_when_the_alone_run_saw_a_different_count():
+    beside = raylab_json([ours(), ours()], "none")
+    for k in beside["metrics"]["kernels"]:
+        k["name"] = f"kernel #{k['launch']}"
+    alone = raylab_json([ours()], "none")
+    assert mv.name_launches(beside, alone) is beside
+    assert mv.name_launches(beside, None) is beside
+    named = raylab_json([ours(), ours()], "none")
+    assert mv.name_launches(named, alone) is named
