@@ -8,10 +8,6 @@ before each pass), the work directory holds
   VARIANT.MODE.ncu2.csv      the same, second run: ncu's own run-to-run spread
   VARIANT.MODE.ncu1.log      the first run's progress lines ("... - 5 passes")
   VARIANT.MODE.walls         seconds of a plain run and of the first ncu run
-  VARIANT.MODE.raylab.alone.json  (PROCESSES=one only) the collector alone, with the timed runs:
-                             raylab.json and ncu1.csv then come from one process, the collector's
-                             launches unnamed ("kernel #i"); its pass count, metrics-pass time,
-                             timed runs and kernel names are taken from this run
 and catalog.json is `raylab profile --list-metrics --json`. Every catalog metric is evaluated
 from ncu's hardware values with the catalog's own formula and compared per launch: within 1%
 relative, or 0.5 points for percentages. Where a tool's two runs differ by more than that (metrics
@@ -209,24 +205,6 @@ def own_spread(catalog, first, second):
     return rows, compared
 
 
-def read_json_if_present(path):
-    try:
-        return json.loads(read(path))
-    except OSError:
-        return None
-
-
-def name_launches(raylab, alone):
-    """raylab's document with its launches named as in `alone`, the collector's run alone, where
-    it ran without launch callbacks (launches "kernel #i") and saw as many launches."""
-    kernels = raylab.get("metrics", {}).get("kernels", [])
-    named = (alone or {}).get("metrics", {}).get("kernels", [])
-    if len(named) != len(kernels) or not all(k["name"].startswith("kernel #") for k in kernels):
-        return raylab
-    renamed = [dict(k, name=n["name"]) for k, n in zip(kernels, named)]
-    return dict(raylab, metrics=dict(raylab["metrics"], kernels=renamed))
-
-
 def build_report(work, catalog, variants, header):
     out = ["# Metric validation: raylab's CUPTI collector against Nsight Compute", "", header, "",
            f"Tolerance: 1% relative, 0.5 points for percentages; Activity API overhead <= "
@@ -242,17 +220,15 @@ def build_report(work, catalog, variants, header):
     for v in variants:
         compared = {}
         for mode in MODES:
-            # With both tools in one process, the collector's run alone has the timed runs.
-            alone = read_json_if_present(f"{work}/{v}.{mode}.raylab.alone.json")
-            raylab = name_launches(json.loads(read(f"{work}/{v}.{mode}.raylab.json")), alone)
-            own = alone or raylab
+            raylab = json.loads(read(f"{work}/{v}.{mode}.raylab.json"))
             ncu1 = ncu_launches(read(f"{work}/{v}.{mode}.ncu1.csv"))
             ncu2 = ncu_launches(read(f"{work}/{v}.{mode}.ncu2.csv"))
             passes = ncu_passes(read(f"{work}/{v}.{mode}.ncu1.log"))
             plain_s, ncu_s = (float(x) for x in read(f"{work}/{v}.{mode}.walls").split())
-            second = read_json_if_present(f"{work}/{v}.{mode}.raylab2.json")
-            if second is not None:
-                second = name_launches(second, alone)
+            try:
+                second = json.loads(read(f"{work}/{v}.{mode}.raylab2.json"))
+            except OSError:
+                second = None
             rows, fails = compare_mode(catalog, raylab, ncu1, ncu2, second)
             compared[mode] = rows
             if second is not None:
@@ -273,7 +249,7 @@ def build_report(work, catalog, variants, header):
             if m.get("cache_control", "none") != mode:
                 failures.append(f"{v}: raylab recorded cache control {m.get('cache_control')!r}, "
                                 f"asked for {mode!r}")
-            timing = own.get("timing")
+            timing = raylab.get("timing")
             timing_cells = ["", "", ""]
             if timing:
                 overhead = timing.get("trace_overhead_pct", math.nan)
@@ -283,11 +259,9 @@ def build_report(work, catalog, variants, header):
                 if not overhead <= OVERHEAD_LIMIT_PCT:
                     failures.append(f"{v}: Activity API overhead {overhead:.2f}% > "
                                     f"{OVERHEAD_LIMIT_PCT:g}%")
-            m_own = own.get("metrics", {})
             summary.append(
-                f"| {v} | {mode} | {len(m.get('kernels', []))} | {m_own.get('passes', '?')} | "
-                f"{passes if passes is not None else '?'} | "
-                f"{m_own.get('collection_ms', math.nan):.1f} | "
+                f"| {v} | {mode} | {len(m.get('kernels', []))} | {m.get('passes', '?')} | "
+                f"{passes if passes is not None else '?'} | {m.get('collection_ms', math.nan):.1f} | "
                 f"{(ncu_s - plain_s) * 1000:.1f} | {' | '.join(timing_cells)} | {len(fails)} |")
         details += [f"## {v}", "", "Worst launch per metric; deviation is raylab against ncu's first "
                     "run; ncu spread is ncu's second run against its first, raylab spread the "

@@ -15,20 +15,11 @@
 # call each) make one report when their raw/ folders are merged into one folder D:
 #   /usr/bin/python3 reports/metric_validation.py --work D --report R.md VARIANT...
 #
-# PROCESSES=one compares the two tools inside one process (scripts/probe-in-ncu.sh found why:
-# the paper kernels' cache counts differ between two processes of the same code): ncu profiles
-# the warm-up frame's launches only (--launch-count), and the collector, without launch
-# callbacks, which CUPTI refuses beside ncu (RAYLAB_PROBE_NO_SUBSCRIBE), and without its trace
-# (RAYLAB_PROBE_NO_TRACE), profiles the next frame's launches in the same process. Each tool
-# also runs alone: the collector for its timed runs, pass count and metrics-pass time, ncu for
-# its pass count and wall time.
-#
 # Usage: scripts/validate-metrics.sh [RAYLAB_BINARY]
 # Environment: NCU (ncu), SCENE (scenes/paper-benchmark.json; generated with the paper's
 # generator when missing), WIDTH HEIGHT SPP DEPTH (1280 720 5 5, the paper's settings),
 # VARIANTS ("calibration cuda-baseline cuda-fixed cuda-iterative cuda-shared"; "calibration" is
-# raylab profile --calibration, kernels of known L2 and DRAM traffic), TIMING_RUNS (10),
-# PROCESSES (two: each tool in its own process; one: both in one process, above).
+# raylab profile --calibration, kernels of known L2 and DRAM traffic), TIMING_RUNS (10).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -41,12 +32,10 @@ SPP=${SPP:-5}
 DEPTH=${DEPTH:-5}
 VARIANTS=${VARIANTS:-"calibration cuda-baseline cuda-fixed cuda-iterative cuda-shared"}
 TIMING_RUNS=${TIMING_RUNS:-10}
-PROCESSES=${PROCESSES:-two}
 if [[ -n "${OUT:-}" ]]; then REPORT="$OUT/metric-validation.md"; else
   REPORT=reports/baselines/metric-validation.md; fi
 
 die() { echo "validate-metrics: $*" >&2; exit 2; }
-[[ $PROCESSES == one || $PROCESSES == two ]] || die "PROCESSES must be one or two, not '$PROCESSES'"
 [[ -x "$RAYLAB" ]] || die "no raylab binary at $RAYLAB (build first, or pass its path)"
 command -v "$NCU" >/dev/null || [[ -x "$NCU" ]] ||
   die "ncu not found (set NCU=/path/to/ncu; it ships with the CUDA toolkit's Nsight Compute)"
@@ -72,30 +61,14 @@ settings=(--scene "$SCENE" --width "$WIDTH" --height "$HEIGHT" --spp "$SPP" --de
 now() { date +%s.%N; }
 # ncu's progress lines (with the pass count) are printed only without --csv: the first run of a
 # mode exports a report, whose CSV is read back with --import.
-run_ncu() {  # variant, cache mode, output stem, [extra ncu arguments -- raylab profile arguments]
-  # The target is in ${target[@]}, metrics in $hw; without raylab arguments, --metrics none.
-  local v=$1 mode=$2 stem=$3 ncu_extra=() profile_args=(--metrics none)
-  shift 3
-  while (($#)) && [[ $1 != -- ]]; do ncu_extra+=("$1"); shift; done
-  (($#)) && { shift; profile_args=("$@"); }
+run_ncu() {  # variant, cache mode, output stem; the target is in ${target[@]}, metrics in $hw
+  local v=$1 mode=$2 stem=$3
   "$NCU" --metrics "$hw" --clock-control none --cache-control "$mode" --replay-mode kernel \
-    "${ncu_extra[@]}" -f -o "$stem" "$RAYLAB" profile "${target[@]}" "${profile_args[@]}" \
+    -f -o "$stem" "$RAYLAB" profile "${target[@]}" --metrics none \
     >"$stem.log" 2>&1 ||
-    [[ $v == calibration && ${#ncu_extra[@]} -gt 0 && -s "${profile_args[-1]}" ]] ||
     die "ncu failed for $v (cache $mode): $(grep -m1 -i 'error' "$stem.log" || tail -n 1 "$stem.log")"
   "$NCU" --import "$stem.ncu-rep" --csv --print-units base >"$stem.csv" 2>&1 ||
     die "ncu --import failed for $stem: $(tail -n 1 "$stem.csv")"
-}
-# One process (PROCESSES=one): ncu profiles the warm-up frame's $launches launches, the collector
-# the next frame's; the collector's JSON is the comparison's raylab side, ncu's report its ncu side.
-run_both() {  # variant, cache mode, output stem of the ncu side, JSON of the collector's side
-  local v=$1 mode=$2 stem=$3 json=$4
-  RAYLAB_PROBE_NO_SUBSCRIBE=1 RAYLAB_PROBE_NO_TRACE=1 run_ncu "$v" "$mode" "$stem" \
-    --launch-count "$launches" -- --metrics all --cache-control "$mode" --json "$json"
-  [[ -s $json ]] || die "the collector wrote no $json beside ncu: $(grep -m1 -i 'error' "$stem.log")"
-}
-launch_count() {  # the kernel launches of one frame, from a collector's JSON
-  /usr/bin/python3 -c 'import json, sys; print(len(json.load(open(sys.argv[1]))["metrics"]["kernels"]))' "$1"
 }
 run_raylab() {  # output stem, extra arguments; the target in ${target[@]}, mode in $mode
   local stem=$1; shift
@@ -126,30 +99,17 @@ for v in $VARIANTS; do
     # Timed runs (the Activity API's overhead) once per variant, with the kernel-replay pass.
     timing=(); [[ $mode == none ]] && timing=(--timing-runs "$TIMING_RUNS")
     echo "validate-metrics: $v: raylab profile --metrics all --cache-control $mode" >&2
-    if [[ $PROCESSES == two ]]; then
-      run_raylab "$work/$v.$mode.raylab" "${timing[@]}"
-      run_raylab "$work/$v.$mode.raylab2"  # a second run: the collector's own spread
-    else
-      run_raylab "$work/$v.$mode.raylab.alone" "${timing[@]}"
-      launches=$(launch_count "$work/$v.$mode.raylab.alone.json")
-    fi
+    run_raylab "$work/$v.$mode.raylab" "${timing[@]}"
+    run_raylab "$work/$v.$mode.raylab2"  # a second run: the collector's own spread
     # The same work without any of our CUPTI (ncu must be the only CUPTI client): warm-up + one
     # frame; the frame's launches are the last ones ncu reports.
     t0=$(now)
     "$RAYLAB" profile "${target[@]}" --metrics none >/dev/null
     t1=$(now)
-    if [[ $PROCESSES == two ]]; then
-      echo "validate-metrics: $v: ncu --cache-control $mode, twice" >&2
-      run_ncu "$v" "$mode" "$work/$v.$mode.ncu1"
-      t2=$(now)
-      run_ncu "$v" "$mode" "$work/$v.$mode.ncu2"
-    else
-      echo "validate-metrics: $v: ncu --cache-control $mode alone, then twice with the collector" >&2
-      run_ncu "$v" "$mode" "$work/$v.$mode.ncu.alone"
-      t2=$(now)
-      run_both "$v" "$mode" "$work/$v.$mode.ncu1" "$work/$v.$mode.raylab.json"
-      run_both "$v" "$mode" "$work/$v.$mode.ncu2" "$work/$v.$mode.raylab2.json"
-    fi
+    echo "validate-metrics: $v: ncu --cache-control $mode, twice" >&2
+    run_ncu "$v" "$mode" "$work/$v.$mode.ncu1"
+    t2=$(now)
+    run_ncu "$v" "$mode" "$work/$v.$mode.ncu2"
     /usr/bin/python3 -c "import sys; print(float(sys.argv[2]) - float(sys.argv[1]), float(sys.argv[3]) - float(sys.argv[2]))" \
       "$t0" "$t1" "$t2" >"$work/$v.$mode.walls"
   done
@@ -162,10 +122,6 @@ done
 gpu=$(nvidia-smi --query-gpu=name,driver_version --format=csv,noheader 2>/dev/null | head -n 1 || true)
 header="GPU: ${gpu:-unknown}. Scene $SCENE, ${WIDTH}x${HEIGHT}, $SPP spp, depth $DEPTH. ncu with \
 --clock-control none --replay-mode kernel and the same hardware metrics, in the same order."
-[[ $PROCESSES == one ]] && header+=" Both tools in one process: ncu profiled the warm-up \
-frame's launches, the collector the next frame's (PROCESSES=one); pass counts, wall times and \
-timed runs are each tool's run alone."
-
 mkdir -p "$(dirname "$REPORT")"
 /usr/bin/python3 reports/metric_validation.py --work "$work" --report "$REPORT" --header "$header" \
   $VARIANTS
