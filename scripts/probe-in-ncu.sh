@@ -7,6 +7,8 @@
 # (RAYLAB_PROBE_NO_SUBSCRIBE) and without its trace (RAYLAB_PROBE_NO_TRACE), while ncu profiles
 # the warm-up frame's launch only (--launch-count 1), so the collector's metrics pass profiles
 # the next launch of the same kernel in the same process. Beside it: each tool alone.
+# Result (H100, 5e9a502; reports/baselines/l2-probes.md): CUPTI refuses the collector's
+# cuptiProfilerInitialize itself there, with the same error, so the tools cannot share a process.
 # Usage: scripts/probe-in-ncu.sh [RAYLAB_BINARY]   (output under $OUT when set)
 # Environment: VARIANTS ("cuda-fixed cuda-iterative").
 set -uo pipefail
