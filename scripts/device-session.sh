@@ -21,6 +21,7 @@
 #   probe-placement  scripts/probe-l2-placement.sh (the same with device memory padded)
 #   probe-carveout   scripts/probe-l1-carveout.sh (the L1/shared split each tool's launch got)
 #   probe-in-ncu     scripts/probe-in-ncu.sh (both tools counting one process)
+#   probe-restack    scripts/probe-restack.sh (the device stack reallocated after both tools' set-up)
 set -uo pipefail
 cd "$(dirname "$0")/.."
 out=${OUT:-out/device-session}
@@ -66,6 +67,7 @@ run_step() {  # name, directory for its logs
     probe-placement) ensure_built "$dir" && OUT=$dir scripts/probe-l2-placement.sh "$bin" ;;
     probe-carveout) ensure_built "$dir" && OUT=$dir scripts/probe-l1-carveout.sh "$bin" ;;
     probe-in-ncu) ensure_built "$dir" && OUT=$dir scripts/probe-in-ncu.sh "$bin" ;;
+    probe-restack) ensure_built "$dir" && OUT=$dir scripts/probe-restack.sh "$bin" ;;
     *) echo "device-session: unknown step '$name'"; return 2 ;;
   esac
 }

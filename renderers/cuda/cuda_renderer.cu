@@ -5,6 +5,7 @@
 
 #include "profiling/nvtx.h"
 #include "renderers/cuda/cuda_renderer.h"
+#include "renderers/cuda/restack_probe.h"
 
 namespace raylab {
 
@@ -49,6 +50,7 @@ void CudaRenderer::prepare(const Scene& scene, const RenderSettings& settings) {
 RenderStats CudaRenderer::render(Image& image) {
   NvtxRange range(name_ + " render");
   const auto wall_start = std::chrono::steady_clock::now();
+  apply_restack_probe();
   RAYLAB_CUDA_CHECK(cudaMemset(ray_counter_.get(), 0, sizeof(unsigned long long)));
   RAYLAB_CUDA_CHECK(cudaEventRecord(start_));
   launch();
