@@ -54,12 +54,6 @@ std::string failure(const char* what, cudaError_t e) {
 
 }  // namespace
 
-CalibrationWork::~CalibrationWork() {
-  if (stream_) cudaFree(stream_);
-  if (resident_) cudaFree(resident_);
-  if (sink_) cudaFree(sink_);
-}
-
 std::string CalibrationWork::prepare() {
   int device = 0, l2_bytes = 0, sms = 0;
   if (cudaError_t e = cudaGetDevice(&device); e != cudaSuccess) return failure("cudaGetDevice", e);
@@ -71,30 +65,20 @@ std::string CalibrationWork::prepare() {
   blocks_ = 4 * sms;
   const size_t sweep = size_t(blocks_) * kThreads * sizeof(uint4);
   auto round_up = [sweep](size_t b) { return (b + sweep - 1) / sweep * sweep; };
-  stream_bytes_ = round_up(8 * size_t(l2_bytes));
-  resident_bytes_ = round_up(size_t(l2_bytes) / 4);
-  for (auto [buffer, bytes] : {std::pair{&stream_, stream_bytes_}, {&resident_, resident_bytes_}}) {
-    if (cudaError_t e = cudaMalloc(buffer, bytes); e != cudaSuccess) {
-      *buffer = nullptr;
-      return failure(("cudaMalloc of " + std::to_string(bytes >> 20) + " MiB").c_str(), e);
-    }
-    if (cudaError_t e = cudaMemset(*buffer, 0, bytes); e != cudaSuccess)
-      return failure("cudaMemset", e);
-  }
-  if (cudaError_t e = cudaMalloc(&sink_, sizeof(unsigned)); e != cudaSuccess) {
-    sink_ = nullptr;
-    return failure("cudaMalloc", e);
-  }
+  for (auto [buffer, bytes] : {std::pair{&stream_, round_up(8 * size_t(l2_bytes))},
+                               {&resident_, round_up(size_t(l2_bytes) / 4)},
+                               {&sink_, sizeof(unsigned)}})
+    if (std::string e = buffer->allocate(bytes); !e.empty()) return "calibration: " + e;
   if (cudaError_t e = cudaDeviceSynchronize(); e != cudaSuccess)
     return failure("cudaDeviceSynchronize", e);
-  const uint64_t stream_read = uint64_t(stream_bytes_) * kStreamSweeps;
-  const uint64_t resident_read = uint64_t(resident_bytes_) * kResidentRepeats;
+  const uint64_t stream_read = uint64_t(stream_.bytes()) * kStreamSweeps;
+  const uint64_t resident_read = uint64_t(resident_.bytes()) * kResidentRepeats;
   expected_ = {
       {"calibrate_stream_read", stream_read, stream_read / kSectorBytes, stream_read,
        // A sector hits only if it outlived the 7 L2-sizes read since its last read (or was in
        // L2 before the kernel): at most an eighth.
        0, 100.0 / 8},
-      {"calibrate_l2_resident", resident_read, resident_read / kSectorBytes, resident_bytes_,
+      {"calibrate_l2_resident", resident_read, resident_read / kSectorBytes, resident_.bytes(),
        // Only the first read of a sector may miss (a second partition's copy may miss once
        // more): all but two in kResidentRepeats hit.
        100.0 * (kResidentRepeats - 2) / kResidentRepeats, 100},
@@ -104,17 +88,20 @@ std::string CalibrationWork::prepare() {
 
 RenderStats CalibrationWork::run() {
   RenderStats stats;
-  if (!stream_) throw std::logic_error("CalibrationWork::run before a successful prepare()");
+  if (!stream_.get() || !resident_.get() || !sink_.get())
+    throw std::logic_error("CalibrationWork::run before a successful prepare()");
   cudaEvent_t start, stop;
   cudaEventCreate(&start);
   cudaEventCreate(&stop);
   const auto t0 = std::chrono::steady_clock::now();
   cudaEventRecord(start);
-  calibrate_stream_read<<<blocks_, kThreads>>>(static_cast<const uint4*>(stream_),
-                                               stream_bytes_ / sizeof(uint4), kStreamSweeps, sink_);
-  calibrate_l2_resident<<<blocks_, kThreads>>>(static_cast<const uint4*>(resident_),
-                                               resident_bytes_ / sizeof(uint4), kResidentRepeats,
-                                               sink_);
+  unsigned* sink = static_cast<unsigned*>(sink_.get());
+  calibrate_stream_read<<<blocks_, kThreads>>>(static_cast<const uint4*>(stream_.get()),
+                                               stream_.bytes() / sizeof(uint4), kStreamSweeps,
+                                               sink);
+  calibrate_l2_resident<<<blocks_, kThreads>>>(static_cast<const uint4*>(resident_.get()),
+                                               resident_.bytes() / sizeof(uint4), kResidentRepeats,
+                                               sink);
   cudaEventRecord(stop);
   cudaError_t launched = cudaGetLastError();
   cudaError_t finished = cudaEventSynchronize(stop);

@@ -18,6 +18,7 @@
 #include <string>
 #include <vector>
 
+#include "profiling/device_memory.h"
 #include "profiling/metrics_collector.h"
 #include "renderers/renderer.h"
 
@@ -35,11 +36,6 @@ struct CalibrationExpectation {
 
 class CalibrationWork {
  public:
-  CalibrationWork() = default;
-  ~CalibrationWork();
-  CalibrationWork(const CalibrationWork&) = delete;
-  CalibrationWork& operator=(const CalibrationWork&) = delete;
-
   // Allocates and zeroes the buffers on the current device: "" or the one-line reason.
   std::string prepare();
   // Launches both kernels once and waits: wall time, and their time by CUDA events.
@@ -47,10 +43,8 @@ class CalibrationWork {
   const std::vector<CalibrationExpectation>& expectations() const { return expected_; }
 
  private:
-  void* stream_ = nullptr;
-  void* resident_ = nullptr;
-  unsigned* sink_ = nullptr;
-  size_t stream_bytes_ = 0, resident_bytes_ = 0;
+  DeviceMemory stream_, resident_;
+  DeviceMemory sink_;  // one word
   int blocks_ = 0;
   std::vector<CalibrationExpectation> expected_;
 };

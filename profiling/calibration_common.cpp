@@ -45,8 +45,6 @@ std::vector<CalibrationCheck> check_calibration(const std::vector<CalibrationExp
 }
 
 #ifndef RAYLAB_HAVE_CUDA
-CalibrationWork::~CalibrationWork() = default;
-
 std::string CalibrationWork::prepare() {
   return "calibration: raylab was built without CUDA (no nvcc at configure time)";
 }

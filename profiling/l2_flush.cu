@@ -33,11 +33,6 @@ constexpr size_t kMinimumBytes = size_t(64) << 20;
 
 }  // namespace
 
-L2Flusher::~L2Flusher() {
-  if (buffer_) cudaFree(buffer_);
-  if (sink_) cudaFree(sink_);
-}
-
 std::string L2Flusher::prepare() {
   int device = 0, l2_bytes = 0;
   if (cudaError_t e = cudaGetDevice(&device); e != cudaSuccess)
@@ -45,28 +40,21 @@ std::string L2Flusher::prepare() {
   if (cudaError_t e = cudaDeviceGetAttribute(&l2_bytes, cudaDevAttrL2CacheSize, device);
       e != cudaSuccess)
     return cuda_failure("cudaDeviceGetAttribute(L2 size)", e);
-  bytes_ = std::max(kMinimumBytes, kL2Multiple * static_cast<size_t>(l2_bytes));
-  if (cudaError_t e = cudaMalloc(&buffer_, bytes_); e != cudaSuccess) {
-    buffer_ = nullptr;
-    return cuda_failure(
-        ("cudaMalloc of the " + std::to_string(bytes_ >> 20) + " MiB eviction buffer").c_str(), e);
-  }
-  if (cudaError_t e = cudaMalloc(&sink_, sizeof(unsigned)); e != cudaSuccess) {
-    sink_ = nullptr;
-    return cuda_failure("cudaMalloc", e);
-  }
-  if (cudaError_t e = cudaMemset(buffer_, 0, bytes_); e != cudaSuccess)
-    return cuda_failure("cudaMemset", e);
+  const size_t bytes = std::max(kMinimumBytes, kL2Multiple * static_cast<size_t>(l2_bytes));
+  if (std::string e = buffer_.allocate(bytes); !e.empty())
+    return "L2 flush: the eviction buffer: " + e;
+  if (std::string e = sink_.allocate(sizeof(unsigned)); !e.empty()) return "L2 flush: " + e;
   return flush();  // the memset left dirty lines; reading once more leaves clean ones
 }
 
 std::string L2Flusher::flush() {
-  if (!buffer_) return "L2 flush: prepare() was not called or failed";
+  if (!buffer_.get() || !sink_.get()) return "L2 flush: prepare() was not called or failed";
   int device = 0, sms = 0;
   cudaGetDevice(&device);
   cudaDeviceGetAttribute(&sms, cudaDevAttrMultiProcessorCount, device);
-  const size_t count = bytes_ / sizeof(uint4);
-  read_every_line<<<std::max(1, sms) * 4, 512>>>(static_cast<const uint4*>(buffer_), count, sink_);
+  const size_t count = buffer_.bytes() / sizeof(uint4);
+  read_every_line<<<std::max(1, sms) * 4, 512>>>(static_cast<const uint4*>(buffer_.get()), count,
+                                                 static_cast<unsigned*>(sink_.get()));
   if (cudaError_t e = cudaGetLastError(); e != cudaSuccess)
     return cuda_failure("launching the eviction kernel", e);
   if (cudaError_t e = cudaDeviceSynchronize(); e != cudaSuccess)

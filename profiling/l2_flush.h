@@ -7,25 +7,21 @@
 #include <cstddef>
 #include <string>
 
+#include "profiling/device_memory.h"
+
 namespace raylab {
 
 class L2Flusher {
  public:
-  L2Flusher() = default;
-  ~L2Flusher();
-  L2Flusher(const L2Flusher&) = delete;
-  L2Flusher& operator=(const L2Flusher&) = delete;
-
   // Allocates the eviction buffer on the current device; returns "" or the one-line reason.
   std::string prepare();
   // Reads the whole buffer and waits for it; returns "" or the one-line reason.
   std::string flush();
-  size_t buffer_bytes() const { return bytes_; }
+  size_t buffer_bytes() const { return buffer_.bytes(); }
 
  private:
-  void* buffer_ = nullptr;
-  unsigned* sink_ = nullptr;
-  size_t bytes_ = 0;
+  DeviceMemory buffer_;
+  DeviceMemory sink_;  // one word
 };
 
 }  // namespace raylab
