@@ -2,6 +2,7 @@
 
 #include <chrono>
 #include <cstdint>
+#include <cstdlib>
 #include <stdexcept>
 #include <string>
 #include <utility>
@@ -65,8 +66,14 @@ std::string CalibrationWork::prepare() {
   blocks_ = 4 * sms;
   const size_t sweep = size_t(blocks_) * kThreads * sizeof(uint4);
   auto round_up = [sweep](size_t b) { return (b + sweep - 1) / sweep * sweep; };
+  // A quarter of the L2. For scripts/probe-l2-capacity.sh, RAYLAB_PROBE_RESIDENT_PERCENT sets
+  // it in percent of the L2, to find where each tool's process stops holding the buffer (the
+  // hit-rate check then reports what it must: the bounds assume a quarter).
+  size_t resident_percent = 25;
+  if (const char* p = std::getenv("RAYLAB_PROBE_RESIDENT_PERCENT"); p && std::atoi(p) > 0)
+    resident_percent = size_t(std::atoi(p));
   for (auto [buffer, bytes] : {std::pair{&stream_, round_up(8 * size_t(l2_bytes))},
-                               {&resident_, round_up(size_t(l2_bytes) / 4)},
+                               {&resident_, round_up(size_t(l2_bytes) * resident_percent / 100)},
                                {&sink_, sizeof(unsigned)}})
     if (std::string e = buffer->allocate(bytes); !e.empty()) return "calibration: " + e;
   if (cudaError_t e = cudaDeviceSynchronize(); e != cudaSuccess)

@@ -22,6 +22,7 @@
 #   probe-carveout   scripts/probe-l1-carveout.sh (the L1/shared split each tool's launch got)
 #   probe-in-ncu     scripts/probe-in-ncu.sh (both tools counting one process)
 #   probe-restack    scripts/probe-restack.sh (the device stack reallocated after both tools' set-up)
+#   probe-capacity   scripts/probe-l2-capacity.sh (how much of the L2 each tool's process can use)
 set -uo pipefail
 cd "$(dirname "$0")/.."
 out=${OUT:-out/device-session}
@@ -68,6 +69,7 @@ run_step() {  # name, directory for its logs
     probe-carveout) ensure_built "$dir" && OUT=$dir scripts/probe-l1-carveout.sh "$bin" ;;
     probe-in-ncu) ensure_built "$dir" && OUT=$dir scripts/probe-in-ncu.sh "$bin" ;;
     probe-restack) ensure_built "$dir" && OUT=$dir scripts/probe-restack.sh "$bin" ;;
+    probe-capacity) ensure_built "$dir" && OUT=$dir scripts/probe-l2-capacity.sh "$bin" ;;
     *) echo "device-session: unknown step '$name'"; return 2 ;;
   esac
 }
