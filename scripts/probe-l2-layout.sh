@@ -19,15 +19,6 @@ l2_probe_setup probe-l2-layout scripts/probes/l2-layout-metrics.txt "${1:-build/
 # name=environment; "base" twice for each tool's run-to-run spread.
 layouts=("base=" "base2=" "stack8k=RAYLAB_DEVICE_STACK_BYTES=8192"
          "stack16k=RAYLAB_DEVICE_STACK_BYTES=16384" "eager=CUDA_MODULE_LOADING=EAGER")
-for v in $variants; do
-  for layout in "${layouts[@]}"; do
-    name=${layout%%=*} envs=${layout#*=}
-    echo "probe-l2-layout: $v, $name" >&2
-    env $envs RAYLAB_VERBOSE=1 "$bin" profile "${settings[@]}" --variant "$v" --metrics "$metrics" \
-      --json "$out/$v.$name.raylab.json" >"$out/$v.$name.raylab.txt" 2>&1
-    env $envs ncu --metrics "$metrics" --cache-control none "${ncu_args[@]}" "$bin" profile \
-      "${settings[@]}" --variant "$v" --metrics none >"$out/$v.$name.ncu.csv" 2>&1
-  done
-done
+collector_env=RAYLAB_VERBOSE=1 probe_each_condition probe-l2-layout "${layouts[@]}"
 /usr/bin/python3 scripts/probes/counter_table.py "$out" scripts/probes/l2-layout-metrics.txt \
   "$variants" "${layouts[@]%%=*}" | tee "$out/probe-l2-layout.md"

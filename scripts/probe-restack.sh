@@ -15,15 +15,6 @@ cd "$(dirname "$0")/.."
 l2_probe_setup probe-restack scripts/probes/l2-layout-metrics.txt "${1:-build/gpu/raylab}"
 conditions=("base=" "base2=" "restack=RAYLAB_PROBE_RESTACK_AT_RENDER=2"
             "restack2=RAYLAB_PROBE_RESTACK_AT_RENDER=2")
-for v in $variants; do
-  for condition in "${conditions[@]}"; do
-    name=${condition%%=*} envs=${condition#*=}
-    echo "probe-restack: $v, $name" >&2
-    env RAYLAB_PROBE_NO_TRACE=1 $envs "$bin" profile "${settings[@]}" --variant "$v" \
-      --metrics "$metrics" --json "$out/$v.$name.raylab.json" >"$out/$v.$name.raylab.txt" 2>&1
-    env $envs ncu --metrics "$metrics" --cache-control none "${ncu_args[@]}" "$bin" profile \
-      "${settings[@]}" --variant "$v" --metrics none >"$out/$v.$name.ncu.csv" 2>&1
-  done
-done
+collector_env=RAYLAB_PROBE_NO_TRACE=1 probe_each_condition probe-restack "${conditions[@]}"
 /usr/bin/python3 scripts/probes/counter_table.py "$out" scripts/probes/l2-layout-metrics.txt \
   "$variants" "${conditions[@]%%=*}" | tee "$out/probe-restack.md"

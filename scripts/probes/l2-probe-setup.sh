@@ -13,3 +13,25 @@ l2_probe_setup() {
   settings=(--scene scenes/paper-benchmark.json --width 1280 --height 720 --spp 5 --depth 5)
   ncu_args=(--clock-control none --replay-mode kernel --csv --print-units base)
 }
+
+# For each of $variants and each NAME=ENV condition (ENV: assignments separated by spaces, or
+# none), the collector (raylab profile --metrics $metrics) and ncu on the same work, each run with
+# ENV; the collector's run also gets $collector_env. Writes $out/VARIANT.NAME.raylab.json,
+# .raylab.txt (its log) and .ncu.csv, for scripts/probes/counter_table.py.
+#   probe_each_condition PROBE_NAME CONDITION...
+probe_each_condition() {
+  local probe=$1 v condition name envs
+  shift
+  for v in $variants; do
+    for condition in "$@"; do
+      name=${condition%%=*} envs=${condition#*=}
+      echo "$probe: $v, $name" >&2
+      # shellcheck disable=SC2086  # the assignments are meant to split into words
+      env ${collector_env:-} $envs "$bin" profile "${settings[@]}" --variant "$v" \
+        --metrics "$metrics" --json "$out/$v.$name.raylab.json" >"$out/$v.$name.raylab.txt" 2>&1
+      # shellcheck disable=SC2086
+      env $envs ncu --metrics "$metrics" --cache-control none "${ncu_args[@]}" "$bin" profile \
+        "${settings[@]}" --variant "$v" --metrics none >"$out/$v.$name.ncu.csv" 2>&1
+    done
+  done
+}
