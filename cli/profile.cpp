@@ -324,10 +324,8 @@ void run_calibration(const ProfileOptions& o) {
       {"variant", "calibration"},
       {"device", "cuda"},
       {"calibration", {{"expected", expected}, {"counters", calibration_counters()}}}};
-  const GpuWork work{
-      "calibration",
-      [] { return std::string("(32 sweeps over 8x the L2, a quarter-L2 buffer read 1024x)"); },
-      [&] { return calibration.run(); }, calibration_counters()};
+  const GpuWork work{"calibration", [&] { return calibration.summary(); },
+                     [&] { return calibration.run(); }, calibration_counters()};
   MetricsResult result;
   {
     NvtxRange range(nvtx_names::kCalibration);

@@ -14,8 +14,6 @@ namespace raylab {
 namespace {
 
 constexpr int kThreads = 512;
-constexpr int kStreamSweeps = 32;
-constexpr int kResidentRepeats = 1024;
 constexpr size_t kSectorBytes = 32;
 
 // L2-only loads (ld.global.cg, no L1 allocation): every load reaches L2, so the TEX unit's L2
@@ -69,11 +67,11 @@ std::string CalibrationWork::prepare() {
   // A quarter of the L2. For scripts/probe-l2-capacity.sh, RAYLAB_PROBE_RESIDENT_PERCENT sets
   // it in percent of the L2, to find where each tool's process stops holding the buffer (the
   // hit-rate check then reports what it must: the bounds assume a quarter).
-  size_t resident_percent = 25;
+  resident_percent_ = 25;
   if (const char* p = std::getenv("RAYLAB_PROBE_RESIDENT_PERCENT"); p && std::atoi(p) > 0)
-    resident_percent = size_t(std::atoi(p));
+    resident_percent_ = size_t(std::atoi(p));
   for (auto [buffer, bytes] : {std::pair{&stream_, round_up(8 * size_t(l2_bytes))},
-                               {&resident_, round_up(size_t(l2_bytes) * resident_percent / 100)},
+                               {&resident_, round_up(size_t(l2_bytes) * resident_percent_ / 100)},
                                {&sink_, sizeof(unsigned)}})
     if (std::string e = buffer->allocate(bytes); !e.empty()) return "calibration: " + e;
   if (cudaError_t e = cudaDeviceSynchronize(); e != cudaSuccess)

@@ -36,16 +36,22 @@ struct CalibrationExpectation {
 
 class CalibrationWork {
  public:
+  static constexpr int kStreamSweeps = 32;       // over the stream buffer, 8x the L2
+  static constexpr int kResidentRepeats = 1024;  // reads of the resident buffer
   // Allocates and zeroes the buffers on the current device: "" or the one-line reason.
   std::string prepare();
   // Launches both kernels once and waits: wall time, and their time by CUDA events.
   RenderStats run();
   const std::vector<CalibrationExpectation>& expectations() const { return expected_; }
+  // "(32 sweeps over 8x the L2, a quarter-L2 buffer read 1024x)", with the resident buffer's
+  // share of the L2 as prepared.
+  std::string summary() const;
 
  private:
   DeviceMemory stream_, resident_;
   DeviceMemory sink_;  // one word
   int blocks_ = 0;
+  size_t resident_percent_ = 25;  // of the L2
   std::vector<CalibrationExpectation> expected_;
 };
 

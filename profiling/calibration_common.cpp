@@ -44,6 +44,14 @@ std::vector<CalibrationCheck> check_calibration(const std::vector<CalibrationExp
   return checks;
 }
 
+std::string CalibrationWork::summary() const {
+  const std::string resident =
+      resident_percent_ == 25 ? "a quarter-L2 buffer"
+                              : "a buffer of " + std::to_string(resident_percent_) + "% of the L2";
+  return "(" + std::to_string(kStreamSweeps) + " sweeps over 8x the L2, " + resident + " read " +
+         std::to_string(kResidentRepeats) + "x)";
+}
+
 #ifndef RAYLAB_HAVE_CUDA
 std::string CalibrationWork::prepare() {
   return "calibration: raylab was built without CUDA (no nvcc at configure time)";

@@ -85,5 +85,11 @@ TEST(CalibrationCheck, TheCountersExistOnHopper) {
 #endif
 }
 
+TEST(CalibrationWork, SummarySaysWhatTheKernelsRead) {
+  // Before prepare() (and in a build without CUDA) the buffers are the default sizes.
+  EXPECT_EQ(CalibrationWork().summary(),
+            "(32 sweeps over 8x the L2, a quarter-L2 buffer read 1024x)");
+}
+
 }  // namespace
 }  // namespace raylab
