@@ -1,6 +1,7 @@
 #include <cuda_runtime.h>
 
 #include <string>
+
 #include "profiling/device_memory.h"
 
 namespace raylab {

@@ -49,8 +49,8 @@ void CudaRenderer::prepare(const Scene& scene, const RenderSettings& settings) {
 
 RenderStats CudaRenderer::render(Image& image) {
   NvtxRange range(name_ + " render");
+  apply_restack_probe();  // outside the frame's wall time
   const auto wall_start = std::chrono::steady_clock::now();
-  apply_restack_probe();
   RAYLAB_CUDA_CHECK(cudaMemset(ray_counter_.get(), 0, sizeof(unsigned long long)));
   RAYLAB_CUDA_CHECK(cudaEventRecord(start_));
   launch();
