@@ -18,10 +18,8 @@ l2_probe_setup probe-l2-placement scripts/probes/l2-layout-metrics.txt "${1:-bui
 pads=${PADS_MB:-"0 64 512 4096"}
 pad_lib=$(realpath "$out")/device_pad.so
 cuda_home=${CUDA_HOME:-/usr/local/cuda}
-# Linked against the toolkit's link-time libcuda, which CUDA ships in lib64/stubs (that is the
-# directory's name, not a placeholder); the driver's libcuda.so.1 is the one loaded at run time.
-g++ -O2 -shared -fPIC -I"$cuda_home/include" -o "$pad_lib" scripts/probes/device_pad.cpp \
-  -L"$cuda_home/lib64/stubs" -lcuda ||
+# The library opens the driver's libcuda.so.1 itself at run time: only CUDA's headers are needed.
+g++ -O2 -shared -fPIC -I"$cuda_home/include" -o "$pad_lib" scripts/probes/device_pad.cpp -ldl ||
   { echo "probe-l2-placement: cannot build $pad_lib (g++ and $cuda_home/include needed)" >&2; exit 2; }
 # The pad goes to raylab only: ncu's front end must not load it, and ncu's own injection library
 # is already in LD_PRELOAD when the target starts, so the pad is appended to it there.
