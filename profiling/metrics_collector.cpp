@@ -12,7 +12,6 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
-#include <cstdlib>
 #include <cstring>
 #include <filesystem>
 #include <fstream>
@@ -270,24 +269,19 @@ class RangeProfilerRun {
     passes_ = host.passes;
     units = std::move(host.units);
 
-    // RAYLAB_PROBE_NO_SUBSCRIBE: no launch callbacks (kernels named "kernel #i"), for
-    // scripts/probe-in-ncu.sh, which runs the collector in a process that ncu has injected:
-    // CUPTI refuses a second subscriber there, and the range profiler itself may not need one.
-    if (!std::getenv("RAYLAB_PROBE_NO_SUBSCRIBE")) {
-      if (auto r = a_.cuptiSubscribe(&subscriber_, &on_launch, &launches_); r != CUPTI_SUCCESS)
-        return cupti::error_message(a_, "cuptiSubscribe", r);
-      subscribed_ = true;
-      for (CUpti_CallbackId id = 0; id < CUPTI_RUNTIME_TRACE_CBID_SIZE; ++id)
-        if (is_runtime_launch(id))
-          if (auto r = a_.cuptiEnableCallback(1, subscriber_, CUPTI_CB_DOMAIN_RUNTIME_API, id);
-              r != CUPTI_SUCCESS)
-            return cupti::error_message(a_, "cuptiEnableCallback (runtime launch)", r);
-      for (CUpti_CallbackId id = 0; id < CUPTI_DRIVER_TRACE_CBID_SIZE; ++id)
-        if (is_driver_launch(id))
-          if (auto r = a_.cuptiEnableCallback(1, subscriber_, CUPTI_CB_DOMAIN_DRIVER_API, id);
-              r != CUPTI_SUCCESS)
-            return cupti::error_message(a_, "cuptiEnableCallback (driver launch)", r);
-    }
+    if (auto r = a_.cuptiSubscribe(&subscriber_, &on_launch, &launches_); r != CUPTI_SUCCESS)
+      return cupti::error_message(a_, "cuptiSubscribe", r);
+    subscribed_ = true;
+    for (CUpti_CallbackId id = 0; id < CUPTI_RUNTIME_TRACE_CBID_SIZE; ++id)
+      if (is_runtime_launch(id))
+        if (auto r = a_.cuptiEnableCallback(1, subscriber_, CUPTI_CB_DOMAIN_RUNTIME_API, id);
+            r != CUPTI_SUCCESS)
+          return cupti::error_message(a_, "cuptiEnableCallback (runtime launch)", r);
+    for (CUpti_CallbackId id = 0; id < CUPTI_DRIVER_TRACE_CBID_SIZE; ++id)
+      if (is_driver_launch(id))
+        if (auto r = a_.cuptiEnableCallback(1, subscriber_, CUPTI_CB_DOMAIN_DRIVER_API, id);
+            r != CUPTI_SUCCESS)
+          return cupti::error_message(a_, "cuptiEnableCallback (driver launch)", r);
 
     CUpti_RangeProfiler_Enable_Params enable{};
     enable.structSize = CUpti_RangeProfiler_Enable_Params_STRUCT_SIZE;

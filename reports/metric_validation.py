@@ -103,6 +103,12 @@ def verdict(ours, ours2, theirs, theirs2, is_percentage):
     return "NO", dev, spread, own
 
 
+def value_of(kernel, metric_name):
+    """A launch's value of a catalog metric in raylab's JSON, NaN when it has none."""
+    value = kernel["values"].get(metric_name, {}).get("value")
+    return math.nan if value is None else float(value)
+
+
 def compare_mode(catalog, raylab, ncu1, ncu2, raylab2=None):
     """Per catalog metric, the worst launch: (metric, kernel, ours, theirs, verdict, dev, spread,
     own spread), plus a list of failures. raylab's launches are matched with ncu's last ones (ncu
@@ -121,10 +127,7 @@ def compare_mode(catalog, raylab, ncu1, ncu2, raylab2=None):
     for metric in catalog:
         results = []
         for k, k2, n1, n2 in zip(kernels, again, first, second):
-            value = k["values"].get(metric["name"], {}).get("value")
-            value2 = k2["values"].get(metric["name"], {}).get("value")
-            ours = math.nan if value is None else float(value)
-            ours2 = math.nan if value2 is None else float(value2)
+            ours, ours2 = value_of(k, metric["name"]), value_of(k2, metric["name"])
             try:
                 theirs, theirs2 = evaluate(metric["formula"], n1["hw"]), evaluate(metric["formula"], n2["hw"])
             except KeyError:
@@ -190,13 +193,12 @@ def own_spread(catalog, first, second):
     for metric in catalog:
         worst = None
         for a, b in zip(k1, k2):
-            x = a["values"].get(metric["name"], {}).get("value")
-            y = b["values"].get(metric["name"], {}).get("value")
-            if x is None or y is None:
+            x, y = value_of(a, metric["name"]), value_of(b, metric["name"])
+            if math.isnan(x) or math.isnan(y):
                 continue
-            dev = deviation(float(y), float(x), metric["is_percentage"])
+            dev = deviation(y, x, metric["is_percentage"])
             if worst is None or dev > worst[4]:
-                worst = (metric, a["name"], float(x), float(y), dev)
+                worst = (metric, a["name"], x, y, dev)
         if worst is None:
             continue
         compared += 1

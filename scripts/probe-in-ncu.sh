@@ -2,13 +2,13 @@
 # Can both tools count one process? The L2 probes (reports/baselines/l2-probes.md) found the
 # paper kernels' L2 behaving differently in a process that ncu profiles and one that the
 # collector profiles, with the same code and launch set-up. In one process both would see one
-# memory layout. CUPTI refused the collector's launch callbacks inside ncu
-# (CUPTI_ERROR_MULTIPLE_SUBSCRIBERS_NOT_SUPPORTED); here the collector runs without them
-# (RAYLAB_PROBE_NO_SUBSCRIBE) and without its trace (RAYLAB_PROBE_NO_TRACE), while ncu profiles
-# the warm-up frame's launch only (--launch-count 1), so the collector's metrics pass profiles
-# the next launch of the same kernel in the same process. Beside it: each tool alone.
-# Result (H100, 5e9a502; reports/baselines/l2-probes.md): CUPTI refuses the collector's
-# cuptiProfilerInitialize itself there, with the same error, so the tools cannot share a process.
+# memory layout. Here the collector runs without its trace (RAYLAB_PROBE_NO_TRACE), while ncu
+# profiles the warm-up frame's launch only (--launch-count 1), so the collector's metrics pass
+# would profile the next launch of the same kernel in the same process. Beside it: each tool
+# alone. Result (H100, 5e9a502; reports/baselines/l2-probes.md): CUPTI refuses the collector's
+# cuptiProfilerInitialize, its first call, before any launch callback is asked for
+# (CUPTI_ERROR_MULTIPLE_SUBSCRIBERS_NOT_SUPPORTED), so the tools cannot share a process. (That run
+# also had the callbacks switched off, by a switch since removed: it made no difference.)
 # Usage: scripts/probe-in-ncu.sh [RAYLAB_BINARY]   (output under $OUT when set)
 # Environment: VARIANTS ("cuda-fixed cuda-iterative").
 set -uo pipefail
@@ -22,9 +22,8 @@ for v in $variants; do
   ncu --metrics "$metrics" --cache-control none "${ncu_args[@]}" "$bin" profile \
     "${settings[@]}" --variant "$v" --metrics none >"$out/$v.alone.ncu.csv" 2>&1
   # One process: ncu's rows are the warm-up launch's, the JSON the next launch's.
-  RAYLAB_PROBE_NO_SUBSCRIBE=1 RAYLAB_PROBE_NO_TRACE=1 \
-    ncu --metrics "$metrics" --cache-control none "${ncu_args[@]}" --launch-count 1 \
-    "$bin" profile "${settings[@]}" --variant "$v" --metrics "$metrics" \
+  RAYLAB_PROBE_NO_TRACE=1 ncu --metrics "$metrics" --cache-control none "${ncu_args[@]}" \
+    --launch-count 1 "$bin" profile "${settings[@]}" --variant "$v" --metrics "$metrics" \
     --json "$out/$v.shared.raylab.json" >"$out/$v.shared.ncu.csv" 2>&1
   cp "$out/$v.shared.ncu.csv" "$out/$v.shared.raylab.txt"  # the collector's messages are in it
   grep -m3 -i "error\|unavailable" "$out/$v.shared.ncu.csv" >&2
