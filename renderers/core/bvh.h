@@ -142,18 +142,19 @@ struct BvhRay {
 // tree's depth (kBvhStackSize for the SAH builder's trees, kLbvhStackSize for any).
 template <uint32_t Features = kAllFeatures, uint32_t StackSize = kBvhStackSize>
 struct BvhAccelT {
-  // Primitive `prim` against the ray, with BruteForce's rules; t in (0, t_max) into *t.
-  template <typename P>
+  // Primitive `prim` against the ray, with BruteForce's rules; t in (0, t_max) into *t. Q: the
+  // query's rules near the ray's ends (intersect.h), BruteForce's for each of its queries.
+  template <typename P, Query Q = Query::Closest>
   RAYLAB_HD RAYLAB_INLINE static bool test_primitive(const SceneView& scene,
                                                      const Ray<typename P::Real>& ray,
                                                      uint32_t prim, typename P::Real t_max,
                                                      typename P::Real* t) {
     if (prim == ray.origin_prim && (prim >= scene.sphere_count || !ray.origin_inside)) return false;
     if (!has_feature(Features, kFeatureTriangles) || prim < scene.sphere_count)
-      return intersect_sphere<P>(scene.spheres[prim], ray, prim == ray.origin_prim, t_max, t);
+      return intersect_sphere<P, Q>(scene.spheres[prim], ray, prim == ray.origin_prim, t_max, t);
     const Vec3u tri = scene.triangles[prim - scene.sphere_count];
-    return intersect_triangle<P>(scene.vertices[tri.x], scene.vertices[tri.y],
-                                 scene.vertices[tri.z], ray, t_max, t);
+    return intersect_triangle<P, Q>(scene.vertices[tri.x], scene.vertices[tri.y],
+                                    scene.vertices[tri.z], ray, t_max, t);
   }
 
   template <typename P>
@@ -237,7 +238,8 @@ struct BvhAccelT {
       if (n.count > 0) {
         for (uint32_t k = 0; k < n.count; ++k) {
           T t;
-          if (test_primitive<P>(scene, ray, scene.bvh_prims[n.first + k], t_max, &t)) return true;
+          if (test_primitive<P, Query::Shadow>(scene, ray, scene.bvh_prims[n.first + k], t_max, &t))
+            return true;
         }
       } else {
         const uint32_t left = n.first, right = n.first + 1;

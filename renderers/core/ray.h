@@ -1,5 +1,8 @@
-// Rays and hits. A ray remembers the primitive it leaves from, which is how self-intersection
-// is avoided without a scale-dependent epsilon (docs/model.md, "Spawning rays"):
+// Rays and hits. A ray leaving a surface starts outside its hit point's rounding error box, on
+// the side it leaves (float_error.h, Tracer::shade_node), and the intersection tests count a hit
+// only beyond its own error bound (intersect.h): no scale-dependent epsilon anywhere
+// (docs/model.md, "Spawning rays"). It also remembers the primitive it leaves from, whose rules
+// still save work and doubt:
 //   - leaving a triangle, or leaving a sphere outwards: that primitive is skipped (a plane or a
 //     convex surface cannot be hit again by a ray leaving it);
 //   - leaving a sphere inwards (refraction, internal reflection): only its far root counts.

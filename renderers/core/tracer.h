@@ -132,28 +132,31 @@ struct Tracer {
     }
     out.hit = true;
 
-    const Vec3<T> p = ray.origin + ray.dir * hit.t;
-    Vec3<T> normal;
+    // The hit point with its rounding error bound (intersect.h), and its geometric normal.
+    SurfacePoint<T> sp;
     uint32_t material;
     const bool is_sphere = !kTriangles || hit.prim < scene.sphere_count;
     if (is_sphere) {
-      const Vec4f s = scene.spheres[hit.prim];
-      normal = (p - Vec3<T>(T(s.x), T(s.y), T(s.z))) * (T(1) / T(s.w));
+      sp = sphere_point<P>(scene.spheres[hit.prim], ray, hit.t);
       material = scene.sphere_material[hit.prim];
     } else {
       const uint32_t i = hit.prim - scene.sphere_count;
       const Vec3u tri = scene.triangles[i];
-      const Vec3<T> a(scene.vertices[tri.x]), b(scene.vertices[tri.y]), c(scene.vertices[tri.z]);
-      normal = normalize(cross(b - a, c - a));
+      sp = triangle_point<P>(scene.vertices[tri.x], scene.vertices[tri.y], scene.vertices[tri.z],
+                             ray, hit.t);
       material = scene.triangle_material[i];
     }
-    normal = normalize(normal);
+    const Vec3<T>& p = sp.p;
     // Shade the side the ray arrived on. `front` is false inside a sphere or behind a triangle.
-    const bool front = dot(normal, ray.dir) < T(0);
-    const Vec3<T> n = front ? normal : -normal;
+    const bool front = dot(sp.normal, ray.dir) < T(0);
+    const Vec3<T> n = front ? sp.normal : -sp.normal;
     const Material& m = scene.materials[material];
+    // Rays leave from outside the point's error box, on the side they leave (docs/model.md,
+    // "Spawning rays"): shadow and reflected rays on the arrival side, refracted rays beyond.
+    const T offset = offset_distance(n, sp.error);
+    const Vec3<T> above = offset_origin(p, n, offset);
 
-    out.local = local_shading(p, n, ray.dir, hit.prim, is_sphere && !front, m, node);
+    out.local = local_shading(p, above, offset, n, ray.dir, hit.prim, is_sphere && !front, m, node);
 
     if (depth >= max_depth) return out;
     const Vec3<T> mirror = ray.dir - n * (T(2) * dot(ray.dir, n));
@@ -163,7 +166,7 @@ struct Tracer {
       if (kGlossy && m.glossiness > 0)
         dir = perturb(mirror, n, T(m.glossiness), node, Purpose::GlossyReflection, true);
       // A reflected ray stays on the arrival side: inside a sphere it reflects back inside.
-      out.reflected = spawn(p, dir, hit.prim, is_sphere && !front);
+      out.reflected = spawn(above, dir, hit.prim, is_sphere && !front);
     }
     if (kRefraction && m.transparency > 0) {
       out.kt = T(m.transparency);
@@ -173,22 +176,25 @@ struct Tracer {
       const T k = T(1) - eta * eta * (T(1) - cos_i * cos_i);
       if (k < T(0)) {
         // Total internal reflection: all of it reflects (the paper took sqrt(k < 0): NaN).
-        out.refracted = spawn(p, mirror, hit.prim, is_sphere && !front);
+        out.refracted = spawn(above, mirror, hit.prim, is_sphere && !front);
       } else {
         Vec3<T> dir = normalize(ray.dir * eta + n * (eta * cos_i - math_sqrt(k)));
         if (kGlossy && m.glossy_transparency > 0)
           dir = perturb(dir, n, T(m.glossy_transparency), node, Purpose::GlossyRefraction, false);
         // The refracted ray crosses the surface: entering a sphere it is inside, leaving it
         // is outside.
-        out.refracted = spawn(p, dir, hit.prim, is_sphere && front);
+        out.refracted = spawn(offset_origin(p, -n, offset), dir, hit.prim, is_sphere && front);
       }
     }
     return out;
   }
 
-  RAYLAB_HD static Ray<T> spawn(const Vec3<T>& p, const Vec3<T>& dir, uint32_t prim, bool inside) {
+  // A ray from `origin` (already offset off its surface) that remembers the primitive it
+  // leaves: the own-primitive rules of ray.h still apply on top of the offset.
+  RAYLAB_HD static Ray<T> spawn(const Vec3<T>& origin, const Vec3<T>& dir, uint32_t prim,
+                                bool inside) {
     Ray<T> r;
-    r.origin = p;
+    r.origin = origin;
     r.dir = dir;
     r.origin_prim = prim;
     r.origin_inside = inside;
@@ -209,8 +215,11 @@ struct Tracer {
 
   // Ambient plus, per light sample that sees the point, Blinn-Phong diffuse and specular.
   // The view vector is the incoming ray's (the paper used the camera's for every bounce).
-  RAYLAB_HD Vec3<T> local_shading(const Vec3<T>& p, const Vec3<T>& n, const Vec3<T>& in_dir,
-                                  uint32_t prim, bool inside, const Material& m, uint32_t node) {
+  // p: the point; above: where its shadow rays start (offset along n); offset: how far the
+  // point's error box reaches along n.
+  RAYLAB_HD Vec3<T> local_shading(const Vec3<T>& p, const Vec3<T>& above, T offset,
+                                  const Vec3<T>& n, const Vec3<T>& in_dir, uint32_t prim,
+                                  bool inside, const Material& m, uint32_t node) {
     const Vec3<T> diffuse(m.diffuse), specular(m.specular);
     Vec3<T> c = diffuse * Vec3<T>(scene.ambient) * T(m.ka);
     const Vec3<T> view = -in_dir;
@@ -239,6 +248,11 @@ struct Tracer {
               radiance = radiance * sample_weight;
             }
             const Vec3<T> d = target - p;
+            // A light no higher above the point's tangent plane than the point's own error
+            // bound lies on the surface at this precision, the light at the point itself
+            // included: it gives nothing, as N.L = 0 in that plane (docs/model.md, "Lights at
+            // zero distance"), and its direction, undefined at the point, is never formed.
+            if (!(dot(n, d) > offset)) continue;
             dist = length(d);
             to_light = d * (T(1) / dist);
             if (!area) radiance = radiance * (T(1) / (dist * dist));
@@ -255,7 +269,8 @@ struct Tracer {
           // Shadow rays stop at the light: occluders behind it cast no shadow (the paper
           // tested every object at any distance).
           ++rays;
-          if (Accel::template occluded<P>(scene, spawn(p, to_light, prim, inside), dist)) continue;
+          if (Accel::template occluded<P>(scene, spawn(above, to_light, prim, inside), dist))
+            continue;
           Vec3<T> contribution = diffuse * (T(m.kd) * n_dot_l);
           if (m.ks > 0) {
             const Vec3<T> h = normalize(to_light + view);

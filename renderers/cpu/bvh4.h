@@ -265,7 +265,8 @@ inline bool wide_occluded(const SceneView& scene, const typename WideRay::Node* 
       const uint32_t first = bvh4_leaf_first(ref), end = first + bvh4_leaf_count(ref);
       for (uint32_t k = first; k < end; ++k) {
         float t;
-        if (BvhAccelT<Features>::template test_primitive<P>(scene, ray, prims[k], t_max, &t))
+        if (BvhAccelT<Features>::template test_primitive<P, Query::Shadow>(scene, ray, prims[k],
+                                                                           t_max, &t))
           return true;
       }
     } else {
@@ -283,7 +284,8 @@ inline bool wide_occluded(const SceneView& scene, const typename WideRay::Node* 
             const uint32_t first = bvh4_leaf_first(c), end = first + bvh4_leaf_count(c);
             for (uint32_t i = first; i < end; ++i) {
               float t;
-              if (BvhAccelT<Features>::template test_primitive<P>(scene, ray, prims[i], t_max, &t))
+              if (BvhAccelT<Features>::template test_primitive<P, Query::Shadow>(
+                      scene, ray, prims[i], t_max, &t))
                 return true;
             }
           } else if (next == ~0u) {

@@ -35,13 +35,14 @@ void sphere_bounds(const RTCBoundsFunctionArguments* args) {
 }
 
 // intersect.h's test with BruteForce's self-intersection rules: the sphere a ray leaves
-// outwards is skipped, the one it leaves inwards counts with its far root only. True with t in
-// (0, t_max).
+// outwards is skipped, the one it leaves inwards counts with its far root only; Q picks the
+// rounding rules near the ray's ends. True with t in (0, t_max).
+template <Query Q>
 bool sphere_hit(const EmbreeQuery& q, uint32_t prim, float t_max, float* t) {
   const Ray<float>& ray = *q.ray;
   const bool self = prim == ray.origin_prim;
   if (self && !ray.origin_inside) return false;
-  return intersect_sphere<Fp32>(q.scene->spheres[prim], ray, self, t_max, t);
+  return intersect_sphere<Fp32, Q>(q.scene->spheres[prim], ray, self, t_max, t);
 }
 
 // rtcIntersect1 only: Embree calls with N == 1 (packets would need a ray per lane in the query).
@@ -51,7 +52,7 @@ void sphere_intersect(const RTCIntersectFunctionNArguments* args) {
   RTCRayHit* rh = reinterpret_cast<RTCRayHit*>(args->rayhit);
   float t;
   // t < tfar: an equal t keeps the hit found first.
-  if (!sphere_hit(q, args->primID, rh->ray.tfar, &t)) return;
+  if (!sphere_hit<Query::Closest>(q, args->primID, rh->ray.tfar, &t)) return;
   rh->ray.tfar = t;
   rh->hit.Ng_x = rh->hit.Ng_y = rh->hit.Ng_z = 0.0f;  // the tracer computes its own normal
   rh->hit.u = rh->hit.v = 0.0f;
@@ -65,7 +66,7 @@ void sphere_occluded(const RTCOccludedFunctionNArguments* args) {
   const EmbreeQuery& q = query_of(args->context);
   RTCRay* ray = reinterpret_cast<RTCRay*>(args->ray);
   float t;
-  if (sphere_hit(q, args->primID, ray->tfar, &t))
+  if (sphere_hit<Query::Shadow>(q, args->primID, ray->tfar, &t))
     ray->tfar = -std::numeric_limits<float>::infinity();
 }
 
@@ -73,13 +74,30 @@ void sphere_occluded(const RTCOccludedFunctionNArguments* args) {
 // Embree found for it (about 0, on either side of it). And t must be > 0, as in intersect.h:
 // Embree accepts t == tnear (0, even -0), which a ray leaving a mesh through a vertex or an edge
 // would take on the neighbouring triangle. During the filter the ray's tfar is the hit's t.
+// Then intersect_triangle's rounding rules near the ray's ends (intersect.h), on our own t for
+// this triangle and its error bound (Embree's t differs from ours by rounding, and its error is
+// not ours to bound): a coplanar neighbour or a coincident twin a rounding error from the
+// origin is not hit, and a shadow ray is not blocked a rounding error from its light.
+template <Query Q>
 void triangle_filter(const RTCFilterFunctionNArguments* args) {
   const EmbreeQuery& q = query_of(args->context);
+  const SceneView& scene = *q.scene;
   for (unsigned i = 0; i < args->N; ++i) {
     if (args->valid[i] != -1) continue;
-    const uint32_t prim = q.scene->sphere_count + RTCHitN_primID(args->hit, args->N, i);
-    if (prim == q.ray->origin_prim || !(RTCRayN_tfar(args->ray, args->N, i) > 0.0f))
+    const uint32_t prim = scene.sphere_count + RTCHitN_primID(args->hit, args->N, i);
+    if (prim == q.ray->origin_prim || !(RTCRayN_tfar(args->ray, args->N, i) > 0.0f)) {
       args->valid[i] = 0;
+      continue;
+    }
+    const Vec3u tri = scene.triangles[prim - scene.sphere_count];
+    const RayTriangle<float> r =
+        ray_triangle(scene.vertices[tri.x], scene.vertices[tri.y], scene.vertices[tri.z], *q.ray);
+    if (r.det == 0.0f) {  // the ray lies in the triangle's plane: no crossing to take
+      args->valid[i] = 0;
+      continue;
+    }
+    const float t = r.t_scaled / r.det, e = triangle_t_error(r);
+    if (!(t > e) || (Q == Query::Shadow && !(t + e < q.t_max))) args->valid[i] = 0;
   }
 }
 
@@ -193,8 +211,8 @@ void EmbreeScene::build(const Scene& scene) {
     check("triangle buffers");
     std::memcpy(vertices, scene.vertices.data(), scene.vertices.size() * sizeof(Vec3f));
     std::memcpy(indices, scene.triangles.data(), scene.triangles.size() * sizeof(Vec3u));
-    rtcSetGeometryIntersectFilterFunction(g, triangle_filter);
-    rtcSetGeometryOccludedFilterFunction(g, triangle_filter);
+    rtcSetGeometryIntersectFilterFunction(g, triangle_filter<Query::Closest>);
+    rtcSetGeometryOccludedFilterFunction(g, triangle_filter<Query::Shadow>);
     rtcSetGeometryBuildQuality(g, RTC_BUILD_QUALITY_HIGH);
     rtcCommitGeometry(g);
     rtcAttachGeometryByID(scene_, g, kTriangleGeometry);

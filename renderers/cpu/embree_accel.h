@@ -28,11 +28,13 @@
 // (tests/cpu/embree_variants_test.cpp; without the flag, 7% of the edge rays slip). Their t
 // differs from intersect_triangle's by rounding (up to ~2e-5 relative on grazing rays).
 //
-// Self-intersection without an epsilon (ray.h): the query carries the ray's origin_prim and
-// origin_inside in an extended RTCIntersectContext. The triangle geometry's intersection and
-// occlusion filters reject the triangle the ray leaves, and any t <= 0 (Embree accepts t equal to
-// tnear = 0); the sphere callback skips the sphere a ray leaves outwards and takes only the far
-// root of the sphere a ray leaves inwards.
+// Self-intersection (docs/model.md, "Spawning rays"): the tracer offsets every ray's origin off
+// its surface by the hit point's error bound before Embree sees it, and the query carries the
+// ray's origin_prim and origin_inside in an extended RTCIntersectContext. The triangle
+// geometry's intersection and occlusion filters reject the triangle the ray leaves, any t <= 0
+// (Embree accepts t equal to tnear = 0), and what intersect_triangle's rounding rules reject
+// near the ray's ends (judged on our own t for that triangle); the sphere callback is
+// intersect_sphere with BruteForce's rules.
 //
 // One ray at a time (rtcIntersect1 per tracer ray) keeps the tracer, and so the shading, the
 // one every variant runs; Embree's packet (rtcIntersect4/8/16) or stream (rtcIntersect1M) APIs
@@ -57,6 +59,7 @@ struct EmbreeQuery {
   RTCIntersectContext context;
   const SceneView* scene;
   const Ray<float>* ray;
+  float t_max;  // the query's: a shadow ray's light distance, for the filter's end rule
 };
 static_assert(std::is_standard_layout_v<EmbreeQuery>, "callbacks cast the context back");
 
@@ -114,6 +117,7 @@ struct EmbreeAccel {
     rtcInitIntersectContext(&query.context);
     query.scene = &scene;
     query.ray = &ray;
+    query.t_max = t_max;
     RTCRayHit rh;
     set_ray(ray, t_max, &rh.ray);
     rh.hit.geomID = RTC_INVALID_GEOMETRY_ID;
@@ -136,6 +140,7 @@ struct EmbreeAccel {
     rtcInitIntersectContext(&query.context);
     query.scene = &scene;
     query.ray = &ray;
+    query.t_max = t_max;
     RTCRay r;
     set_ray(ray, t_max, &r);
     rtcOccluded1(rtc, &query.context, &r);
@@ -143,7 +148,7 @@ struct EmbreeAccel {
   }
 
  private:
-  // t in (0, t_max): tnear 0, as intersect.h accepts any t > 0 (no epsilon).
+  // t in (0, t_max): tnear 0; the rounding rules near the ends are the filters' (intersect.h).
   static void set_ray(const Ray<float>& ray, float t_max, RTCRay* r) {
     r->org_x = ray.origin.x;
     r->org_y = ray.origin.y;

@@ -136,7 +136,7 @@ TEST(CpuEmbree, ErrorNamesAreEmbrees) {
 
 struct Agreement {
   uint64_t rays = 0, hits = 0, sphere_hits = 0, secondary = 0, inside = 0;
-  uint64_t closest_mismatches = 0, contacts = 0, occlusion_mismatches = 0;
+  uint64_t closest_mismatches = 0, contacts = 0, twins = 0, occlusion_mismatches = 0;
   double worst_triangle_t = 0;  // largest |t_embree - t| / max(t, 1) on the same triangle
 };
 
@@ -156,6 +156,29 @@ bool on_surface(const Scene& scene, uint32_t prim, const Vec3f& p) {
   return std::fabs(dot(n, p - a)) <= tol;
 }
 
+// True when two primitives are one surface written twice: spheres of the same centre and
+// radius, or triangles in the same plane (a two-sided face written with both windings, boxes
+// sharing a face, a box resting on the floor: scenes/hard/coincident-card.json,
+// back-to-back.json). Which of the two a ray meets where they overlap is a tie, which brute
+// force breaks towards the lower id and Embree its own way.
+bool same_surface(const Scene& scene, uint32_t a, uint32_t b) {
+  const uint32_t spheres = uint32_t(scene.spheres.size());
+  if ((a < spheres) != (b < spheres)) return false;
+  if (a < spheres) {
+    const Vec4f &p = scene.spheres[a], &q = scene.spheres[b];
+    return p.x == q.x && p.y == q.y && p.z == q.z && p.w == q.w;
+  }
+  const Vec3u &s = scene.triangles[a - spheres], &t = scene.triangles[b - spheres];
+  const Vec3f p0 = scene.vertices[s.x], p1 = scene.vertices[s.y], p2 = scene.vertices[s.z];
+  const Vec3d n = normalize(cross(Vec3d(p1) - Vec3d(p0), Vec3d(p2) - Vec3d(p0)));
+  for (uint32_t v : {t.x, t.y, t.z}) {
+    const Vec3f q = scene.vertices[v];
+    if (std::fabs(dot(n, Vec3d(q) - Vec3d(p0))) > 1e-6 * std::fmax(1.0, max_abs_component(q)))
+      return false;
+  }
+  return true;
+}
+
 // Closest hits of one ray from both: the same primitive with the same t for a sphere (our own
 // test) and a t within Embree's rounding for a triangle (1e-4 relative: its Pluecker test
 // rounds otherwise than Woop's, and a grazing ray magnifies both). A different answer is a contact
@@ -164,6 +187,13 @@ bool on_surface(const Scene& scene, uint32_t prim, const Vec3f& p) {
 void compare_hit(const Scene& scene, const Ray<float>& ray, const Hit<float>& want,
                  const Hit<float>& got, Agreement* a) {
   const uint32_t spheres = uint32_t(scene.spheres.size());
+  if (got.prim != want.prim && want.found() && got.found() &&
+      std::fabs(got.t - want.t) <= 1e-4 * std::fmax(want.t, 1.0f) &&
+      same_surface(scene, got.prim, want.prim)) {
+    ++a->twins;
+    ++a->hits;
+    return;
+  }
   if (got.prim != want.prim) {
     const Hit<float>& nearer = got.t < want.t ? got : want;
     const float t_small = 1e-4f * std::fmax(1.0f, max_abs_component(ray.origin));
@@ -246,16 +276,9 @@ void compare_with_brute_force(const Scene& scene, uint32_t ray_count, uint32_t s
       ++a->occlusion_mismatches;
     if (!want.found()) continue;
 
-    // Leaving the hit point, as Tracer::spawn does.
-    Ray<float> next;
-    next.origin = ray.origin + ray.dir * want.t;
-    next.dir = random_dir();
-    next.origin_prim = want.prim;
-    if (want.prim < scene.spheres.size()) {
-      const Vec4f& s = scene.spheres[want.prim];
-      next.origin_inside = dot(next.origin - Vec3f(s.x, s.y, s.z), next.dir) < 0.0f;
-      if (next.origin_inside) ++a->inside;
-    }
+    // Leaving the hit point, as the tracer spawns rays (tests/support/bvh_checks.h).
+    const Ray<float> next = testing::spawned_ray<Fp32>(brute, ray, want, random_dir());
+    if (next.origin_inside) ++a->inside;
     ++a->secondary;
     const Hit<float> want2 = BruteForce::closest<Fp32>(brute, next, 3.0e38f);
     const Hit<float> got2 = EmbreeAccel::closest<Fp32>(view, next, 3.0e38f);
@@ -277,12 +300,12 @@ void expect_rare_mismatches(const std::string& label, const Agreement& a) {
   const uint64_t queries = a.rays + a.secondary;
   std::printf(
       "[EmbreeAccel] %s: %llu rays + %llu secondary (%llu from inside a sphere), %llu hits "
-      "(%llu spheres); differ from brute force: %llu closest hits (and %llu at contacts), %llu "
-      "occlusion answers; triangle t within %.2g relative\n",
+      "(%llu spheres); differ from brute force: %llu closest hits (and %llu at contacts, %llu "
+      "on a coincident twin), %llu occlusion answers; triangle t within %.2g relative\n",
       label.c_str(), (unsigned long long)a.rays, (unsigned long long)a.secondary,
       (unsigned long long)a.inside, (unsigned long long)a.hits, (unsigned long long)a.sphere_hits,
       (unsigned long long)a.closest_mismatches, (unsigned long long)a.contacts,
-      (unsigned long long)a.occlusion_mismatches, a.worst_triangle_t);
+      (unsigned long long)a.twins, (unsigned long long)a.occlusion_mismatches, a.worst_triangle_t);
   EXPECT_GT(a.hits, a.rays / 4) << label;
   EXPECT_LE(a.closest_mismatches, queries / 500) << label;
   EXPECT_LE(a.occlusion_mismatches, queries / 500) << label;

@@ -13,6 +13,7 @@
 #include <vector>
 
 #include "renderers/core/bvh.h"
+#include "renderers/core/intersect.h"
 #include "renderers/scene/bvh_build.h"
 #include "renderers/scene/scene_json.h"
 
@@ -171,6 +172,31 @@ inline Bounds scene_bounds(const Scene& scene, bool skip_huge) {
   return b;
 }
 
+// A secondary ray in direction `dir` leaving the hit `hit` of `ray`, as Tracer::shade_node
+// spawns one: from the hit point's offset origin on the side `dir` leaves (float_error.h),
+// remembering the primitive, inside a sphere when it goes into it.
+template <typename P>
+Ray<typename P::Real> spawned_ray(const SceneView& scene, const Ray<typename P::Real>& ray,
+                                  const Hit<typename P::Real>& hit,
+                                  const Vec3<typename P::Real>& dir) {
+  using T = typename P::Real;
+  SurfacePoint<T> sp;
+  if (hit.prim < scene.sphere_count) {
+    sp = sphere_point<P>(scene.spheres[hit.prim], ray, hit.t);
+  } else {
+    const Vec3u t = scene.triangles[hit.prim - scene.sphere_count];
+    sp = triangle_point<P>(scene.vertices[t.x], scene.vertices[t.y], scene.vertices[t.z], ray,
+                           hit.t);
+  }
+  const Vec3<T> side = dot(sp.normal, dir) > T(0) ? sp.normal : -sp.normal;
+  Ray<T> next;
+  next.origin = offset_origin(sp.p, side, offset_distance(side, sp.error));
+  next.dir = dir;
+  next.origin_prim = hit.prim;
+  next.origin_inside = hit.prim < scene.sphere_count && dot(sp.normal, dir) < T(0);
+  return next;
+}
+
 template <typename P>
 struct Counts {
   uint64_t rays = 0, hits = 0, self_rays = 0, occluded = 0;
@@ -231,16 +257,8 @@ void compare_accel_on_view(const Scene& scene, const SceneView& view, uint32_t r
         << scene.name << " ray " << r;
 
     if (!want.found()) continue;
-    // A secondary ray from the hit point, as Tracer::spawn makes it.
-    Ray<T> next;
-    next.origin = ray.origin + ray.dir * want.t;
-    next.dir = random_dir();
-    next.origin_prim = want.prim;
-    if (want.prim < scene.spheres.size()) {
-      const Vec4f& s = scene.spheres[want.prim];
-      const Vec3<T> n = next.origin - Vec3<T>(T(s.x), T(s.y), T(s.z));
-      next.origin_inside = dot(n, next.dir) < T(0);
-    }
+    // A secondary ray from the hit point, as the tracer spawns it.
+    const Ray<T> next = spawned_ray<P>(brute, ray, want, random_dir());
     const Hit<T> want2 = BruteForce::closest<P>(brute, next, T(3.0e38f));
     const Hit<T> got2 = Accel::template closest<P>(view, next, T(3.0e38f));
     ++counts->self_rays;

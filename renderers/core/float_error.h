@@ -1,0 +1,129 @@
+// Floating-point error bounds for spawning rays (docs/model.md, "Spawning rays"), after pbrt-v4
+// (Pharr, Jakob, Humphreys, section 6.8): every hit point carries a conservative bound on the
+// rounding error of each of its coordinates, and a ray leaving it starts outside that box, on
+// the side it leaves, so it can neither be rounded back through its own surface nor meet a
+// coplanar neighbour or a coincident twin a rounding error away. Host and device, any precision:
+// the constants are of the arithmetic's own type, so float code stays free of doubles.
+#pragma once
+
+#include <cstdint>
+#include <cstring>
+
+#include "hd.h"
+#include "vec.h"
+
+namespace raylab {
+
+// Unit roundoff u = 2^-p (half the machine epsilon): |fl(a op b) - a op b| <= u |a op b|.
+template <typename T>
+struct Rounding;
+template <>
+struct Rounding<float> {
+  static constexpr float u = 5.9604644775390625e-08f;  // 2^-24
+};
+template <>
+struct Rounding<double> {
+  static constexpr double u = 1.1102230246251565e-16;  // 2^-53
+};
+
+// gamma(n) = n u / (1 - n u) bounds the relative error of n successive roundings (Higham),
+// computed in the arithmetic's own type as pbrt-v4 does: n u is exact and 1 - n u at most 1,
+// so the rounded quotient is never below n u, which is what the bounds below need to first
+// order (their second-order terms are what gamma's denominator covers).
+template <typename T>
+RAYLAB_HD constexpr T gamma_bound(int n) {
+  return (T(n) * Rounding<T>::u) / (T(1) - T(n) * Rounding<T>::u);
+}
+
+// The next representable value above / below v (pbrt-v4's NextFloatUp/Down): bit arithmetic,
+// so the device needs no libm call. +inf stays +inf; -0 steps from +0.
+RAYLAB_HD RAYLAB_INLINE uint32_t float_bits(float v) {
+#ifdef __CUDA_ARCH__
+  return __float_as_uint(v);
+#else
+  uint32_t u;
+  std::memcpy(&u, &v, sizeof u);
+  return u;
+#endif
+}
+RAYLAB_HD RAYLAB_INLINE float float_from_bits(uint32_t u) {
+#ifdef __CUDA_ARCH__
+  return __uint_as_float(u);
+#else
+  float v;
+  std::memcpy(&v, &u, sizeof v);
+  return v;
+#endif
+}
+RAYLAB_HD RAYLAB_INLINE uint64_t float_bits(double v) {
+#ifdef __CUDA_ARCH__
+  return static_cast<uint64_t>(__double_as_longlong(v));
+#else
+  uint64_t u;
+  std::memcpy(&u, &v, sizeof u);
+  return u;
+#endif
+}
+RAYLAB_HD RAYLAB_INLINE double float_from_bits(uint64_t u) {
+#ifdef __CUDA_ARCH__
+  return __longlong_as_double(static_cast<long long>(u));
+#else
+  double v;
+  std::memcpy(&v, &u, sizeof v);
+  return v;
+#endif
+}
+
+template <typename T>
+RAYLAB_HD RAYLAB_INLINE T next_float_up(T v) {
+  if (!(v == v) || (v > T(0) && v * T(0.5) == v)) return v;  // NaN or +inf: unchanged
+  if (v == T(0)) v = T(0);                                   // -0 -> +0
+  auto bits = float_bits(v);
+  bits = v >= T(0) ? bits + 1 : bits - 1;
+  return float_from_bits(bits);
+}
+template <typename T>
+RAYLAB_HD RAYLAB_INLINE T next_float_down(T v) {
+  if (!(v == v) || (v < T(0) && v * T(0.5) == v)) return v;  // NaN or -inf: unchanged
+  if (v == T(0)) v = -T(0);                                  // +0 -> -0
+  auto bits = float_bits(v);
+  bits = v > T(0) ? bits - 1 : bits + 1;
+  return float_from_bits(bits);
+}
+
+template <typename T>
+RAYLAB_HD RAYLAB_INLINE Vec3<T> abs3(const Vec3<T>& v) {
+  return {v.x < T(0) ? -v.x : v.x, v.y < T(0) ? -v.y : v.y, v.z < T(0) ? -v.z : v.z};
+}
+
+// A point computed with rounding, and a bound on each coordinate's error: the true point lies
+// in the box p +- error. With the unit geometric normal of the surface it lies on.
+template <typename T>
+struct SurfacePoint {
+  Vec3<T> p;
+  Vec3<T> error;
+  Vec3<T> normal;
+};
+
+// How far along the unit normal n the error box of a point reaches: the offset that takes an
+// origin out of the box (pbrt-v4: d = dot(|n|, error)).
+template <typename T>
+RAYLAB_HD RAYLAB_INLINE T offset_distance(const Vec3<T>& n, const Vec3<T>& error) {
+  const Vec3<T> a = abs3(n);
+  return a.x * error.x + a.y * error.y + a.z * error.z;
+}
+
+// The origin of a ray leaving p on the side of the unit normal n: p + d n, each coordinate then
+// rounded one step further away from p, so the sum's own rounding cannot bring it back into the
+// error box (pbrt-v4's OffsetRayOrigin, with the side chosen by the caller).
+template <typename T>
+RAYLAB_HD RAYLAB_INLINE Vec3<T> offset_origin(const Vec3<T>& p, const Vec3<T>& n, T d) {
+  const Vec3<T> offset = n * d;
+  Vec3<T> o = p + offset;
+  o.x = offset.x > T(0) ? next_float_up(o.x) : (offset.x < T(0) ? next_float_down(o.x) : o.x);
+  o.y = offset.y > T(0) ? next_float_up(o.y) : (offset.y < T(0) ? next_float_down(o.y) : o.y);
+  o.z = offset.z > T(0) ? next_float_up(o.z) : (offset.z < T(0) ? next_float_down(o.z) : o.z);
+  return o;
+}
+
+}  // namespace raylab

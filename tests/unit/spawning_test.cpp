@@ -1,0 +1,275 @@
+// The spawning rules of docs/model.md ("Spawning rays"), piece by piece: the error bounds of hit
+// points (float_error.h, intersect.h) contain the true surface, an offset origin lies on the
+// side the ray leaves, and a ray leaving a surface meets neither a coplanar neighbour nor a
+// coincident twin, at every distance from the origin and in both precisions; the rules at a
+// shadow ray's far end; lights at zero distance.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <random>
+
+#include "renderers/core/tracer.h"
+#include "renderers/scene/scene.h"
+
+namespace raylab {
+namespace {
+
+using LD = long double;
+
+TEST(FloatSteps, NextFloatUpAndDown) {
+  EXPECT_EQ(next_float_up(1.0f), std::nextafter(1.0f, 2.0f));
+  EXPECT_EQ(next_float_down(1.0f), std::nextafter(1.0f, 0.0f));
+  EXPECT_EQ(next_float_up(-1.0f), std::nextafter(-1.0f, 0.0f));
+  EXPECT_EQ(next_float_down(-1.0f), std::nextafter(-1.0f, -2.0f));
+  EXPECT_EQ(next_float_up(0.0f), std::nextafter(0.0f, 1.0f));
+  EXPECT_EQ(next_float_up(-0.0f), std::nextafter(0.0f, 1.0f));
+  EXPECT_EQ(next_float_down(0.0f), -std::nextafter(0.0f, 1.0f));
+  EXPECT_EQ(next_float_up(1e5), std::nextafter(1e5, 2e5));
+  EXPECT_EQ(next_float_down(1e5), std::nextafter(1e5, 0.0));
+  EXPECT_EQ(next_float_up(INFINITY), INFINITY);
+  EXPECT_EQ(next_float_down(-INFINITY), -INFINITY);
+  EXPECT_TRUE(std::isnan(next_float_up(NAN)));
+  // gamma(n) = n u / (1 - n u), never rounded below n u.
+  for (int n = 1; n <= 12; ++n) {
+    const long double uf = std::ldexp(1.0L, -24), ud = std::ldexp(1.0L, -53);
+    EXPECT_GE((long double)gamma_bound<float>(n), n * uf) << n;
+    EXPECT_GE((long double)gamma_bound<double>(n), n * ud) << n;
+    EXPECT_NEAR((long double)gamma_bound<float>(n), n * uf / (1 - n * uf), uf * uf * n) << n;
+  }
+}
+
+// The true distance (long double) of a float point from a triangle's plane, along the unit
+// normal n of the triangle.
+LD plane_distance(const Vec3f& a, const Vec3f& b, const Vec3f& c, LD px, LD py, LD pz) {
+  const LD ux = LD(b.x) - a.x, uy = LD(b.y) - a.y, uz = LD(b.z) - a.z;
+  const LD vx = LD(c.x) - a.x, vy = LD(c.y) - a.y, vz = LD(c.z) - a.z;
+  LD nx = uy * vz - uz * vy, ny = uz * vx - ux * vz, nz = ux * vy - uy * vx;
+  const LD len = std::sqrt(nx * nx + ny * ny + nz * nz);
+  nx /= len, ny /= len, nz /= len;
+  return nx * (px - a.x) + ny * (py - a.y) + nz * (pz - a.z);
+}
+
+template <typename P>
+struct Floor {
+  // A tilted parallelogram lattice cell at (D, D, D), cut into two triangles along a diagonal
+  // they share: integer corners, so the two are exactly coplanar in float.
+  Vec3f a, b, c, d;
+  explicit Floor(float D)
+      : a{D, D, D}, b{D + 8, D + 2, D}, c{D + 8, D + 3, D + 8}, d{D, D + 1, D + 8} {}
+};
+
+// Rays at the floor from above at every angle, to random points of both triangles: the hit
+// point's bound reaches the plane, the offset origin is above it, and a ray leaving towards the
+// upper side (shadow or reflection, grazing to steep) meets neither triangle.
+template <typename P>
+void check_floor(float distance, uint32_t seed) {
+  using T = typename P::Real;
+  const Floor<P> f(distance);
+  std::mt19937 rng(seed);
+  std::uniform_real_distribution<double> unit(0, 1);
+  const Vec3<T> u = Vec3<T>(f.b) - Vec3<T>(f.a), v = Vec3<T>(f.d) - Vec3<T>(f.a);
+  const Vec3<T> up = -normalize(cross(u, v));  // the side the rays come from
+  uint64_t hits = 0;
+  double worst = 0;
+  for (int i = 0; i < 4000; ++i) {
+    // A target point on the quad, near the shared diagonal half the time.
+    double s = unit(rng), r = unit(rng);
+    if (i % 2) r = s + (unit(rng) - 0.5) * 1e-3;
+    r = r < 0 ? 0 : (r > 1 ? 1 : r);
+    const Vec3<T> target = Vec3<T>(f.a) + u * T(s) + v * T(r);
+    // From above, at an angle between grazing and vertical.
+    const double elevation = 0.01 + 1.5 * unit(rng), azimuth = 6.283 * unit(rng);
+    const Vec3<T> tu = normalize(u), tv = normalize(cross(up, tu));
+    const Vec3<T> toward =
+        normalize(tu * T(std::cos(azimuth) * std::cos(elevation)) +
+                  tv * T(std::sin(azimuth) * std::cos(elevation)) + up * T(std::sin(elevation)));
+    Ray<T> ray;
+    ray.origin = target + toward * T(30);
+    ray.dir = -toward;
+    ray.dir = normalize(ray.dir);
+    T t1 = 0, t2 = 0;
+    const bool h1 = intersect_triangle<P>(f.a, f.b, f.c, ray, T(1e30f), &t1);
+    const bool h2 = intersect_triangle<P>(f.a, f.c, f.d, ray, T(1e30f), &t2);
+    if (!h1 && !h2) continue;
+    ++hits;
+    const bool first = h1 && (!h2 || t1 <= t2);
+    const Vec3f &a = f.a, &b = first ? f.b : f.c, &c = first ? f.c : f.d;
+    const SurfacePoint<T> sp = triangle_point<P>(a, b, c, ray, first ? t1 : t2);
+    const Vec3<T> n = dot(sp.normal, ray.dir) < T(0) ? sp.normal : -sp.normal;
+    const T off = offset_distance(n, sp.error);
+    // The bound along the normal reaches the true plane.
+    const LD dist = plane_distance(a, b, c, sp.p.x, sp.p.y, sp.p.z);
+    ASSERT_LE(std::fabs(dist), LD(off)) << "hit " << i << " at " << distance;
+    worst = std::max(worst, double(std::fabs(dist) / LD(off)));
+    // The offset origin is off the plane on n's side: the signed distance along the plane's
+    // normal, times the side n is on.
+    const Vec3<T> o = offset_origin(sp.p, n, off);
+    const LD side =
+        plane_distance(a, b, c, LD(a.x) + n.x, LD(a.y) + n.y, LD(a.z) + n.z) > 0 ? 1 : -1;
+    ASSERT_GT(plane_distance(a, b, c, o.x, o.y, o.z) * side, 0)
+        << "hit " << i << " at " << distance;
+    // Leaving upwards, from grazing to steep: neither the neighbour nor the triangle itself.
+    for (double e : {1e-4, 1e-2, 0.1, 0.5, 1.4}) {
+      Ray<T> out;
+      out.origin = o;
+      out.dir = normalize(tu * T(std::cos(e) * std::cos(azimuth + 1)) +
+                          tv * T(std::cos(e) * std::sin(azimuth + 1)) + n * T(std::sin(e)));
+      T t;
+      EXPECT_FALSE((intersect_triangle<P>(f.a, f.b, f.c, out, T(1e30f), &t)))
+          << "leaving at elevation " << e << " from hit " << i << " at " << distance << ": t " << t;
+      EXPECT_FALSE((intersect_triangle<P, Query::Shadow>(f.a, f.c, f.d, out, T(1e30f), &t)))
+          << "leaving at elevation " << e << " from hit " << i << " at " << distance << ": t " << t;
+      if (::testing::Test::HasFailure()) return;
+    }
+  }
+  EXPECT_GT(hits, 3000u);
+  std::printf("[ spawning ] %s floor at %g: %llu hits, true plane at most %.2f of the bound\n",
+              P::name, double(distance), (unsigned long long)hits, worst);
+}
+
+TEST(Spawning, CoplanarNeighboursAreNotHitFloat) {
+  for (float d : {0.0f, 1e3f, 1e4f, 1e5f, 1e6f}) check_floor<Fp32>(d, 1);
+}
+
+TEST(Spawning, CoplanarNeighboursAreNotHitDouble) {
+  for (float d : {0.0f, 1e3f, 1e5f}) check_floor<Fp64>(d, 2);
+}
+
+// Rays at a sphere from all around, at radii and distances from tiny to huge: the reprojected
+// point's bound reaches the true sphere, the offset origin is outside it, and a ray leaving
+// outwards misses the sphere's coincident twin.
+template <typename P>
+void check_sphere(const Vec4f& s, uint32_t seed) {
+  using T = typename P::Real;
+  std::mt19937 rng(seed);
+  std::normal_distribution<double> g;
+  std::uniform_real_distribution<double> unit(0, 1);
+  uint64_t hits = 0;
+  for (int i = 0; i < 3000; ++i) {
+    const Vec3<T> c(T(s.x), T(s.y), T(s.z));
+    const Vec3<T> dir = normalize(Vec3<T>(T(g(rng)), T(g(rng)), T(g(rng))));
+    // Aimed at the sphere, from 1.5 to 30 radii away, more or less grazing.
+    const Vec3<T> side = normalize(cross(dir, Vec3<T>(T(0.3), T(1), T(0.2))));
+    Ray<T> ray;
+    const T r = T(s.w);
+    ray.origin = c - dir * (r * T(1.5 + 30 * unit(rng))) + side * (r * T(unit(rng)));
+    ray.dir = normalize(c + side * (r * T(0.999 * unit(rng))) - ray.origin);
+    T t;
+    if (!intersect_sphere<P>(s, ray, false, T(3.0e38f), &t)) continue;
+    ++hits;
+    const SurfacePoint<T> sp = sphere_point<P>(s, ray, t);
+    const T off = offset_distance(sp.normal, sp.error);
+    const auto true_radius_minus = [&](const Vec3<T>& q) {
+      const LD x = LD(q.x) - s.x, y = LD(q.y) - s.y, z = LD(q.z) - s.z;
+      return std::sqrt(x * x + y * y + z * z) - LD(s.w);
+    };
+    ASSERT_LE(std::fabs(true_radius_minus(sp.p)), LD(off)) << "hit " << i;
+    const Vec3<T> o = offset_origin(sp.p, sp.normal, off);
+    ASSERT_GT(true_radius_minus(o), 0) << "hit " << i;
+    // Leaving outwards, tangent to steep, the same sphere written again is not hit.
+    for (double e : {1e-5, 1e-2, 0.3, 1.5}) {
+      const Vec3<T> tangent = normalize(cross(sp.normal, side));
+      Ray<T> out;
+      out.origin = o;
+      out.dir = normalize(tangent * T(std::cos(e)) + sp.normal * T(std::sin(e)));
+      EXPECT_FALSE((intersect_sphere<P>(s, out, false, T(3.0e38f), &t)))
+          << "twin hit at t " << t << " leaving hit " << i << " at elevation " << e;
+      EXPECT_FALSE((intersect_sphere<P, Query::Shadow>(s, out, false, T(3.0e38f), &t)));
+      if (::testing::Test::HasFailure()) return;
+    }
+    // Leaving inwards from the inner side: the twin's far root, a chord away.
+    const Vec3<T> inner = offset_origin(sp.p, -sp.normal, off);
+    Ray<T> in;
+    in.origin = inner;
+    in.dir = normalize(-sp.normal + side * T(0.5));
+    ASSERT_TRUE(intersect_sphere<P>(s, in, false, T(3.0e38f), &t));
+    EXPECT_GT(t, r * T(0.5));
+  }
+  EXPECT_GT(hits, 2000u);
+}
+
+TEST(Spawning, CoincidentSpheresDoNotShadowEachOther) {
+  for (const Vec4f& s : {Vec4f{0, 0, 0, 1}, Vec4f{3, -2, 5, 1e-4f}, Vec4f{1e5f, 1e5f, 1e5f, 1},
+                         Vec4f{0, -10004, 20, 10000}, Vec4f{1e4f, 2e4f, -3e4f, 1e3f}}) {
+    check_sphere<Fp32>(s, 3);
+    check_sphere<Fp64>(s, 4);
+  }
+}
+
+// A shadow ray to a light lying on a triangle or a sphere is not blocked by it, a closest-hit
+// query still finds it (the end rule is the shadow query's alone), and a surface a real
+// distance before the light blocks as before.
+TEST(Spawning, SurfacesThroughTheLightDoNotShadowIt) {
+  const Vec3f a{-5, 0, -5}, b{5, 0, -5}, c{0, 0, 5};
+  for (float height : {0.5f, 3.0f, 40.0f}) {
+    for (const Vec3f light : {Vec3f{0, 0, 0}, Vec3f{1.25f, 0, 0.5f}}) {  // on the triangle
+      Ray<float> ray;
+      ray.origin = {2, height, -1};
+      const Vec3f d = light - ray.origin;
+      const float dist = length(d);
+      ray.dir = d * (1.0f / dist);
+      float t;
+      EXPECT_FALSE((intersect_triangle<Fp32, Query::Shadow>(a, b, c, ray, dist, &t)));
+      EXPECT_TRUE((intersect_triangle<Fp32>(a, b, c, ray, 2 * dist, &t)));
+      EXPECT_FALSE((intersect_triangle<Fp32, Query::Shadow>(
+          a, b, c, ray, dist * (1 - 64 * gamma_bound<float>(1)), &t)));
+      EXPECT_TRUE((intersect_triangle<Fp32, Query::Shadow>(a, b, c, ray, dist * 1.01f, &t)));
+    }
+  }
+  const Vec4f s{0, 1, 0, 1};
+  Ray<float> ray;
+  ray.origin = {4, 5, 1};
+  const Vec3f light{0, 2, 0};  // the sphere's top
+  const Vec3f d = light - ray.origin;
+  const float dist = length(d);
+  ray.dir = d * (1.0f / dist);  // arrives from above the tangent plane: no chord before it
+  float t;
+  EXPECT_FALSE((intersect_sphere<Fp32, Query::Shadow>(s, ray, false, dist, &t)));
+  EXPECT_TRUE((intersect_sphere<Fp32, Query::Shadow>(s, ray, false, dist * 1.1f, &t)));
+}
+
+// A light at the shaded point, or in its tangent plane, gives nothing, and never a NaN: the
+// floor at y = 0 under a point light on it, seen straight down through the light itself.
+TEST(Spawning, ALightOnTheSurfaceGivesNothingAndNoNan) {
+  Scene scene;
+  scene.vertices = {{-4, 0, -4}, {4, 0, -4}, {4, 0, 4}, {-4, 0, 4}, {0, 0, 0}};
+  scene.triangles = {{4, 0, 1}, {4, 1, 2}, {4, 2, 3}, {4, 3, 0}};  // fan around the origin
+  scene.triangle_material = {0, 0, 0, 0};
+  Material m;
+  m.diffuse = {1, 1, 1};
+  m.ka = 0.25f;
+  m.kd = 1;
+  scene.materials = {m};
+  Light point;
+  point.kind = LightKind::Point;
+  point.position = {0, 0, 0};
+  point.intensity = 100;
+  Light spot = point;
+  spot.kind = LightKind::Spot;
+  spot.position = {1, 0, 1};
+  spot.direction = {0, -1, 0};
+  spot.cos_inner = 0.9f;
+  spot.cos_outer = 0.5f;
+  scene.lights = {point, spot};
+  scene.ambient = {1, 1, 1};
+  scene.camera.position = {0, 6, 0};
+  scene.camera.forward = {0, -1, 0};
+  scene.camera.up = {0, 0, 1};
+  scene.camera.right = {1, 0, 0};
+  scene.camera.vfov_degrees = 90;
+  const SceneView view = scene.view();
+  for (int precision = 0; precision < 2; ++precision) {
+    for (uint32_t x : {15u, 30u, 40u, 41u, 55u}) {
+      uint64_t rays = 0;
+      // 81 x 81: pixel 40 is the centre, whose ray meets the floor exactly at the light.
+      const Vec3d c = precision == 0
+                          ? Vec3d(render_pixel<Fp32>(view, 81, 81, x, 40, 1, 1, 7, &rays))
+                          : render_pixel<Fp64>(view, 81, 81, x, 40, 1, 1, 7, &rays);
+      EXPECT_TRUE(std::isfinite(c.x) && std::isfinite(c.y) && std::isfinite(c.z));
+      EXPECT_EQ(c.x, 0.25) << "pixel " << x << (precision ? " fp64" : " fp32");
+    }
+  }
+}
+
+}  // namespace
+}  // namespace raylab
