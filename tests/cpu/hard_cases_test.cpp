@@ -1,27 +1,28 @@
 // The numerically hard cases of docs/model.md, each a scene in scenes/hard/: they must render
-// without NaN, acne or leaks, and match the fp64 reference. Each test runs on cpu-baseline (the
-// shared tracer over brute force) and on cpu-embree where it is built (the same tracer over
-// Embree's own triangle test and traversal, which must keep the same guarantees).
+// without NaN, acne or leaks, and match the fp64 reference. Each test runs on every float CPU
+// variant: cpu-baseline and cpu-omp (the shared tracer over brute force), cpu-bvh (over the wide
+// BVHs) and cpu-embree where it is built (over Embree's own triangle test and traversal, which
+// must keep the same guarantees). The spawning cases (tests/support/hard_cases.h) run on the
+// reference too: each says what must be true of the image (analytic_oracle.h), which the
+// reference can fail as well as any variant.
 #include <gtest/gtest.h>
 
 #include <string>
 #include <tuple>
 #include <vector>
 
+#include "tests/support/hard_cases.h"
 #include "tests/support/render_helpers.h"
 
 namespace raylab {
 namespace {
 
 using testing::count_non_finite;
+using testing::hard_scene;
 using testing::images_agree;
 using testing::render_with;
 using testing::scene_path;
 using testing::small_settings;
-
-Scene hard_scene(const std::string& name) {
-  return load_scene_file(scene_path("hard/" + name + ".json"));
-}
 
 Scene without_sphere(Scene scene, size_t index) {
   scene.spheres.erase(scene.spheres.begin() + long(index));
@@ -35,7 +36,7 @@ float luminance(const Vec3f& c) {
 
 // The float variants the hard cases hold for.
 std::vector<std::string> variants_under_test() {
-  std::vector<std::string> variants{"cpu-baseline"};
+  std::vector<std::string> variants{"cpu-baseline", "cpu-omp", "cpu-bvh"};
 #ifdef RAYLAB_HAVE_EMBREE
   variants.push_back("cpu-embree");
 #endif
@@ -60,7 +61,7 @@ TEST_P(HardCase, NoNanAndMatchesReference) {
   EXPECT_EQ(count_non_finite(image), 0u);
   // Far from the origin the float inputs are coarse (a step of 1/128 at 65536) and the float
   // arithmetic on them is too; the reference computes on the same inputs in double.
-  const bool far = std::string(name) == "far-from-origin";
+  const bool far = std::string(name) == "far-from-origin" || std::string(name) == "coplanar-1e5";
   EXPECT_TRUE(far ? images_agree(image, reference, {.mean_abs = 5e-4, .differing_fraction = 0.01})
                   : images_agree(image, reference));
 }
@@ -71,7 +72,10 @@ INSTANTIATE_TEST_SUITE_P(
                        ::testing::Values("glass-sphere", "total-internal-reflection",
                                          "occluder-behind-light", "camera-inside-sphere",
                                          "grazing-ground", "far-from-origin", "near-origin",
-                                         "tiny-spheres", "shared-edges")),
+                                         "tiny-spheres", "shared-edges", "coplanar-1e3",
+                                         "coplanar-1e4", "coplanar-1e5", "coincident-card",
+                                         "back-to-back", "touching-spheres", "overlapping-spheres",
+                                         "light-on-surface")),
     [](const auto& info) {
       return test_name(std::get<0>(info.param)) + "_" + test_name(std::get<1>(info.param));
     });
@@ -152,6 +156,71 @@ TEST_P(HardCases, TinySpheresAreLitNotSelfShadowed) {
   }
   EXPECT_GT(sphere_pixels, 100u);
   EXPECT_EQ(unlit, 0u) << unlit << " of " << sphere_pixels << " in self-shadow";
+}
+
+// Every CPU variant, the reference included, on every spawning case: the image is what the
+// geometry says (tests/support/hard_cases.h lists each case's criterion).
+class SpawningCase
+    : public ::testing::TestWithParam<std::tuple<std::string, testing::SpawningCase>> {};
+
+std::vector<std::string> every_cpu_variant() {
+  std::vector<std::string> v = variants_under_test();
+  v.insert(v.begin(), "reference");
+  return v;
+}
+
+TEST_P(SpawningCase, ImageIsWhatTheGeometrySays) {
+  const auto& [variant, c] = GetParam();
+  testing::expect_spawning_case(variant, c);
+}
+
+INSTANTIATE_TEST_SUITE_P(Scenes, SpawningCase,
+                         ::testing::Combine(::testing::ValuesIn(every_cpu_variant()),
+                                            ::testing::ValuesIn(testing::kSpawningCases)),
+                         [](const auto& info) {
+                           return test_name(std::get<0>(info.param)) + "_" +
+                                  test_name(std::get<1>(info.param).name);
+                         });
+
+// The oracle check can fail: the oracle's own image passes it, and the same image with one
+// decided surface pixel lost its light, or made NaN, does not.
+TEST(SpawningOracle, CatchesALostLightAndANan) {
+  const testing::OracleImage& oracle = testing::hard_case_oracle("coplanar-1e5", 160, 90);
+  Image image(160, 90);
+  size_t some_surface = 0;
+  for (size_t i = 0; i < image.pixels.size(); ++i) {
+    const Vec3d e = oracle.pixels[i].expected;
+    image.pixels[i] = Vec3f(float(e.x), float(e.y), float(e.z));
+    if (oracle.pixels[i].robust && e.x > 0.1) some_surface = i;
+  }
+  ASSERT_GT(some_surface, 0u);
+  EXPECT_TRUE(testing::matches_oracle(image, oracle));
+  Image dark = image;
+  dark.pixels[some_surface].x = 0.08f;  // ambient only: the red light shadowed
+  EXPECT_FALSE(testing::matches_oracle(dark, oracle));
+  Image nan = image;
+  nan.pixels[3].y = NAN;
+  EXPECT_FALSE(testing::matches_oracle(nan, oracle));
+}
+
+// At its own odd resolution the centre pixel's ray meets the floor exactly where a point light
+// lies on it: the pixel is finite and, like the floor around it, gets nothing from that light.
+class ZeroDistanceLight : public ::testing::TestWithParam<std::string> {};
+
+INSTANTIATE_TEST_SUITE_P(Variants, ZeroDistanceLight, ::testing::ValuesIn(every_cpu_variant()),
+                         [](const auto& info) { return test_name(info.param); });
+
+TEST_P(ZeroDistanceLight, LightOnTheSurfaceAtTheCentrePixel) {
+  const Scene scene = hard_scene("light-on-surface");
+  const uint32_t w = scene.camera.width, h = scene.camera.height;
+  ASSERT_EQ(w % 2, 1u);
+  ASSERT_EQ(h % 2, 1u);
+  const Image image = render_with(GetParam(), scene, small_settings(w, h, 1, 1));
+  const testing::OracleImage& oracle = testing::hard_case_oracle("light-on-surface", w, h);
+  const size_t centre = size_t(h / 2) * w + w / 2;
+  EXPECT_TRUE(oracle.pixels[centre].robust);
+  EXPECT_EQ(count_non_finite(image), 0u);
+  EXPECT_TRUE(testing::matches_oracle(image, oracle));
 }
 
 }  // namespace

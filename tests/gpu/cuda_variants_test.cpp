@@ -6,6 +6,7 @@
 
 #include "renderers/scene/generator.h"
 #include "tests/support/gpu.h"
+#include "tests/support/hard_cases.h"
 #include "tests/support/render_helpers.h"
 
 namespace raylab {
@@ -62,6 +63,13 @@ std::vector<Case> cases() {
                              "hard/camera-inside-sphere.json", "hard/grazing-ground.json",
                              "hard/tiny-spheres.json", "hard/shared-edges.json"})
       list.push_back({v, hard, 6, 1});
+    // The spawning cases, against cpu-baseline too (SpawningCase below holds them to what the
+    // geometry says).
+    for (const char* hard :
+         {"hard/coplanar-1e3.json", "hard/coplanar-1e4.json", "hard/coplanar-1e5.json",
+          "hard/coincident-card.json", "hard/back-to-back.json", "hard/touching-spheres.json",
+          "hard/overlapping-spheres.json", "hard/light-on-surface.json"})
+      list.push_back({v, hard, 3, 1});
   }
   return list;
 }
@@ -76,6 +84,47 @@ INSTANTIATE_TEST_SUITE_P(PaperVariants, CudaAgreement, ::testing::ValuesIn(cases
                              if (!std::isalnum(static_cast<unsigned char>(ch))) ch = '_';
                            return name;
                          });
+
+// Every CUDA variant, cuda-reference included, on every spawning case of the CPU tests
+// (tests/support/hard_cases.h): the same spawning rules on the device, the same criteria.
+class SpawningCase
+    : public ::testing::TestWithParam<std::tuple<std::string, testing::SpawningCase>> {};
+
+TEST_P(SpawningCase, ImageIsWhatTheGeometrySays) {
+  RAYLAB_SKIP_WITHOUT_GPU();
+  const auto& [variant, c] = GetParam();
+  testing::expect_spawning_case(variant, c);
+}
+
+INSTANTIATE_TEST_SUITE_P(Scenes, SpawningCase,
+                         ::testing::Combine(::testing::Values("cuda-baseline", "cuda-fixed",
+                                                              "cuda-iterative", "cuda-shared",
+                                                              "cuda-bvh", "cuda-bvh-general",
+                                                              "cuda-reference"),
+                                            ::testing::ValuesIn(testing::kSpawningCases)),
+                         [](const auto& info) {
+                           std::string name =
+                               std::get<0>(info.param) + "_" + std::get<1>(info.param).name;
+                           for (char& ch : name)
+                             if (!std::isalnum(static_cast<unsigned char>(ch))) ch = '_';
+                           return name;
+                         });
+
+// At its own odd resolution the centre pixel's ray meets the floor exactly at a point light:
+// finite, and nothing from that light (tests/cpu/hard_cases_test.cpp has the CPU side).
+TEST(CudaVariants, LightOnTheSurfaceAtTheCentrePixel) {
+  RAYLAB_SKIP_WITHOUT_GPU();
+  const Scene scene = testing::hard_scene("light-on-surface");
+  const uint32_t w = scene.camera.width, h = scene.camera.height;
+  const testing::OracleImage& oracle = testing::hard_case_oracle("light-on-surface", w, h);
+  for (const char* v : {"cuda-baseline", "cuda-fixed", "cuda-iterative", "cuda-shared", "cuda-bvh",
+                        "cuda-bvh-general", "cuda-reference"}) {
+    SCOPED_TRACE(v);
+    const Image image = render_with(v, scene, small_settings(w, h, 1, 1));
+    EXPECT_EQ(count_non_finite(image), 0u);
+    EXPECT_TRUE(testing::matches_oracle(image, oracle));
+  }
+}
 
 TEST(CudaVariants, RecursiveVariantsMatchEachOtherClosely) {
   RAYLAB_SKIP_WITHOUT_GPU();
