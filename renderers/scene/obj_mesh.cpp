@@ -2,22 +2,81 @@
 
 #include <tiny_obj_loader.h>
 
+#include <cctype>
 #include <cerrno>
+#include <cfloat>
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <cstring>
 #include <sstream>
 
 namespace raylab {
 namespace {
 
+// A vertex coordinate as written, when it is not a finite number that fits a float: tinyobj
+// reads "nan" (and anything else it cannot parse) as 0 without a word, and an overflow such as
+// "1e39" as infinity.
+struct BadCoordinate {
+  int line = 0;
+  size_t vertex = 0;  // 0-based
+  std::string message;
+};
+
 // Where the "v" and "f" statements are, found the way tinyobjloader tokenises lines, because
 // tinyobjloader itself keeps no line numbers for faces.
 struct StatementLines {
   std::vector<int> vertex_lines;
+  std::vector<BadCoordinate> bad_coordinates;
   std::vector<int> face_lines;        // faces with three or more vertices, as tinyobj keeps
   std::vector<int> short_face_lines;  // faces with fewer: tinyobj drops them silently
 };
+
+// A decimal number as tinyobj reads one: [+-] digits [. digits] [(e|E) [+-] digits], with at
+// least one digit before the exponent. Anything else ("nan", "inf", "0x1p3", "1,5") it does not
+// parse.
+bool is_decimal_number(const std::string& token) {
+  size_t i = 0, n = token.size();
+  if (i < n && (token[i] == '+' || token[i] == '-')) ++i;
+  size_t digits = 0;
+  while (i < n && std::isdigit(static_cast<unsigned char>(token[i]))) ++i, ++digits;
+  if (i < n && token[i] == '.') {
+    ++i;
+    while (i < n && std::isdigit(static_cast<unsigned char>(token[i]))) ++i, ++digits;
+  }
+  if (digits == 0) return false;
+  if (i < n && (token[i] == 'e' || token[i] == 'E')) {
+    ++i;
+    if (i < n && (token[i] == '+' || token[i] == '-')) ++i;
+    size_t exponent = 0;
+    while (i < n && std::isdigit(static_cast<unsigned char>(token[i]))) ++i, ++exponent;
+    if (exponent == 0) return false;
+  }
+  return i == n;
+}
+
+// The problem with a "v" statement's x, y, z tokens, or "" when they are three finite numbers
+// that fit a float (as the JSON loader requires of every number).
+std::string check_coordinates(const std::vector<std::string>& tokens) {
+  if (tokens.size() < 3)
+    return "has " + std::to_string(tokens.size()) + " coordinate" +
+           (tokens.size() == 1 ? "" : "s") + ", expected x y z";
+  for (size_t k = 0; k < 3; ++k) {
+    const std::string shown = "'" + tokens[k].substr(0, 40) + "'";
+    const char* axis = k == 0 ? "x" : (k == 1 ? "y" : "z");
+    if (!is_decimal_number(tokens[k])) {
+      const double v = std::strtod(tokens[k].c_str(), nullptr);
+      const bool special = std::isnan(v) || std::isinf(v);
+      return std::string(axis) + " = " + shown +
+             (special ? " is not a finite number (coordinates must be finite)"
+                      : " is not a number");
+    }
+    const double v = std::strtod(tokens[k].c_str(), nullptr);
+    if (!std::isfinite(v) || std::fabs(v) > double(FLT_MAX))
+      return std::string(axis) + " = " + shown + " is too large for a 32-bit float";
+  }
+  return "";
+}
 
 StatementLines find_statement_lines(const std::string& text) {
   StatementLines out;
@@ -31,7 +90,20 @@ StatementLines find_statement_lines(const std::string& text) {
     size_t p = i;
     while (p < end && (text[p] == ' ' || text[p] == '\t')) ++p;
     auto is_space = [&](size_t k) { return k < end && (text[k] == ' ' || text[k] == '\t'); };
-    if (p < end && text[p] == 'v' && is_space(p + 1)) out.vertex_lines.push_back(line);
+    if (p < end && text[p] == 'v' && is_space(p + 1)) {
+      std::vector<std::string> tokens;
+      size_t k = p + 1;
+      while (k < end && text[k] != '\0' && tokens.size() < 3) {
+        while (k < end && (text[k] == ' ' || text[k] == '\t')) ++k;
+        if (k >= end || text[k] == '\0') break;
+        const size_t start = k;
+        while (k < end && text[k] != ' ' && text[k] != '\t' && text[k] != '\0') ++k;
+        tokens.push_back(text.substr(start, k - start));
+      }
+      const std::string problem = check_coordinates(tokens);
+      if (!problem.empty()) out.bad_coordinates.push_back({line, out.vertex_lines.size(), problem});
+      out.vertex_lines.push_back(line);
+    }
     if (p < end && text[p] == 'f' && is_space(p + 1)) {
       int tokens = 0;
       size_t k = p + 1;
@@ -102,9 +174,15 @@ ObjMesh parse_obj_mesh(const std::string& text, const std::string& shown_path) {
 
   const size_t vertex_count = attrib.vertices.size() / 3;
   const bool vertex_lines_known = lines.vertex_lines.size() == vertex_count;
+  for (const BadCoordinate& bad : lines.bad_coordinates)
+    error(bad.line, "vertex " + std::to_string(bad.vertex + 1) + ": " + bad.message);
   mesh.positions.reserve(vertex_count);
   for (size_t v = 0; v < vertex_count; ++v) {
     Vec3d p{attrib.vertices[3 * v], attrib.vertices[3 * v + 1], attrib.vertices[3 * v + 2]};
+    if (!lines.bad_coordinates.empty()) {
+      mesh.positions.push_back(p);
+      continue;  // reported above, with the text as written
+    }
     if (!std::isfinite(p.x) || !std::isfinite(p.y) || !std::isfinite(p.z))
       error(vertex_lines_known ? lines.vertex_lines[v] : 0,
             "vertex " + std::to_string(v + 1) + " has a NaN or infinite coordinate");

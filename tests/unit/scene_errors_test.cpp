@@ -5,6 +5,7 @@
 #include <nlohmann/json.hpp>
 #include <string>
 
+#include "renderers/scene/obj_mesh.h"
 #include "renderers/scene/scene_json.h"
 
 namespace raylab {
@@ -207,6 +208,34 @@ TEST(SceneErrors, ObjZeroAreaFaceNamesFileAndLine) {
   s["meshes"] = json::parse(R"([{"obj": "scene_obj_zero_area.obj", "material": "m"}])");
   EXPECT_HAS(load_error(s),
              "test.json: meshes[0].obj: scene_obj_zero_area.obj:7: face has zero area");
+}
+
+// tinyobjloader reads "nan" (and anything else it cannot parse) as 0 without a word, and
+// "1e39" as infinity; the loader reads the text itself, as the JSON loader does its numbers.
+TEST(SceneErrors, ObjNonFiniteCoordinatesNameFileAndLine) {
+  json s = minimal_scene();
+  s["meshes"] = json::parse(R"([{"obj": "scene_obj_non_finite.obj", "material": "m"}])");
+  const std::string e = load_error(s);
+  const std::string at = "test.json: meshes[0].obj: scene_obj_non_finite.obj:";
+  EXPECT_HAS(e, at + "2: vertex 1: x = 'nan' is not a finite number (coordinates must be finite)");
+  EXPECT_HAS(e, at + "3: vertex 2: y = 'inf' is not a finite number");
+  EXPECT_HAS(e, at + "4: vertex 3: z = '1e39' is too large for a 32-bit float");
+  EXPECT_HAS(e, at + "6: vertex 5: x = '-Infinity' is not a finite number");
+  EXPECT_HAS(e, at + "7: vertex 6: has 2 coordinates, expected x y z");
+  EXPECT_HAS(e, at + "8: vertex 7: y = 'abc' is not a number");
+  EXPECT_EQ(e.find(":5: vertex 4"), std::string::npos) << e;
+  EXPECT_EQ(e.find(":9: vertex 8"), std::string::npos) << e;
+}
+
+TEST(SceneErrors, ObjNanCoordinateInMemory) {
+  const ObjMesh mesh = parse_obj_mesh("v nan 1 0\nv 1 0 0\nv 0 0 1\nf 1 2 3\n", "x.obj");
+  ASSERT_EQ(mesh.errors.size(), 1u);
+  EXPECT_EQ(mesh.errors[0],
+            "x.obj:1: vertex 1: x = 'nan' is not a finite number (coordinates must be finite)");
+  // Finite numbers of every written form still load.
+  const ObjMesh ok =
+      parse_obj_mesh("v -1.5e-3 +2 3.\nv .5 0 1E+2\nv 0 1e-50 -0\nf 1 2 3\n", "y.obj");
+  EXPECT_TRUE(ok.errors.empty()) << ok.errors[0];
 }
 
 TEST(SceneErrors, ObjMissingFile) {
