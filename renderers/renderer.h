@@ -6,6 +6,7 @@
 #include <memory>
 #include <stdexcept>
 #include <string>
+#include <vector>
 
 #include "renderers/core/image.h"
 #include "renderers/scene/scene.h"
@@ -54,6 +55,9 @@ class Renderer {
   virtual RenderStats render(Image& image) = 0;
   // After prepare(): the build and the kernel chosen.
   virtual PrepareStats prepare_stats() const { return {}; }
+  // After render(), for the double-precision variants (reference, cuda-reference): the frame's
+  // pixels before their rounding to the float image, row 0 first. Null for the others.
+  virtual const std::vector<Vec3d>* last_frame_fp64() const { return nullptr; }
 };
 
 }  // namespace raylab

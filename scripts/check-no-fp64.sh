@@ -2,6 +2,9 @@
 # Checks the compiler's output for double-precision arithmetic: the fp32 CUDA variants must have
 # none (the paper's "fixes", section 4.3), and cuda-baseline must still have its leaks (so the
 # check itself is known to see them). Compiles each variant to PTX for sm_90; no GPU needed.
+# cuda-reference is exempt from the first rule by design: it is the double-precision reference
+# on the GPU (renderers/cuda/cuda_reference.cu), so it is checked the other way, like
+# cuda-baseline: it must compute in double.
 # Usage: scripts/check-no-fp64.sh [NVCC]
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -16,7 +19,7 @@ count_fp64() {
 }
 
 status=0
-for variant in cuda_fixed cuda_iterative cuda_shared; do
+for variant in cuda_fixed cuda_iterative cuda_shared cuda_bvh; do
   n=$(count_fp64 "renderers/cuda/$variant.cu")
   if [ "$n" -ne 0 ]; then
     echo "FAIL ${variant//_/-}: $n double-precision instructions in the PTX:"
@@ -33,5 +36,13 @@ if [ "$n" -eq 0 ]; then
   status=1
 else
   echo "ok   cuda-baseline: $n double-precision instructions (the paper's leaks, kept on purpose)"
+fi
+# Exempt: fp64 by design (see the header).
+n=$(count_fp64 renderers/cuda/cuda_reference.cu)
+if [ "$n" -eq 0 ]; then
+  echo "FAIL cuda-reference: no double-precision instructions, but it is the fp64 reference"
+  status=1
+else
+  echo "ok   cuda-reference: $n double-precision instructions (exempt: the fp64 reference)"
 fi
 exit $status

@@ -143,6 +143,7 @@ class CpuRenderer final : public Renderer {
   const AccelStructure<Accel>& accel() const { return accel_; }
   AccelStructure<Accel>& accel() { return accel_; }  // its options, before prepare()
   const Bvh& bvh() const requires std::is_same_v<Accel, BvhAccel> { return accel_.bvh; }
+  const std::vector<Vec3d>* last_frame_fp64() const override { return kFp64 ? &fp64_ : nullptr; }
   PrepareStats prepare_stats() const override {
     PrepareStats stats = accel_.stats();
     if (Kernels == CpuKernels::Specialised) {
@@ -157,6 +158,7 @@ class CpuRenderer final : public Renderer {
   RenderStats render(Image& image) override {
     NvtxRange range(std::string(name_) + " render");
     image.resize(width_, height_);
+    if constexpr (kFp64) fp64_.assign(size_t(width_) * height_, Vec3d{});
     const auto start = std::chrono::steady_clock::now();
     const uint64_t pixel_count = uint64_t(width_) * height_;
     uint64_t rays = 0;
@@ -187,11 +189,15 @@ class CpuRenderer final : public Renderer {
   }
 
  private:
-  void shade(Image& image, uint64_t index, uint64_t* rays) const {
+  static constexpr bool kFp64 = std::is_same_v<Real, double>;
+
+  // Threads write distinct pixels of image and fp64_, both sized before the loop.
+  void shade(Image& image, uint64_t index, uint64_t* rays) {
     const uint32_t x = uint32_t(index % width_), y = uint32_t(index / width_);
     const auto c = pixel_(view_, width_, height_, x, y, settings_.spp, settings_.max_depth,
                           settings_.seed, rays);
     image.pixels[index] = Vec3f(float(c.x), float(c.y), float(c.z));
+    if constexpr (kFp64) fp64_[index] = c;
   }
 
   template <size_t I = 0>
@@ -214,6 +220,7 @@ class CpuRenderer final : public Renderer {
   AccelStructure<Accel> accel_;  // what view_'s acceleration fields point into
   RenderSettings settings_;
   uint32_t width_ = 0, height_ = 0;
+  std::vector<Vec3d> fp64_;  // the last frame before rounding, in the fp64 variants
 };
 
 }  // namespace raylab

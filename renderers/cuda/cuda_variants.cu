@@ -8,6 +8,7 @@ void register_cuda_fixed(Registry& registry);
 void register_cuda_iterative(Registry& registry);
 void register_cuda_shared(Registry& registry);
 void register_cuda_bvh(Registry& registry);
+void register_cuda_reference(Registry& registry);
 
 void register_cuda_variants(Registry& registry) {
   register_cuda_baseline(registry);
@@ -15,6 +16,7 @@ void register_cuda_variants(Registry& registry) {
   register_cuda_iterative(registry);
   register_cuda_shared(registry);
   register_cuda_bvh(registry);
+  register_cuda_reference(registry);
 }
 
 }  // namespace raylab
