@@ -13,6 +13,15 @@ if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
   set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
 endif()
 
+# The loaders' libFuzzer targets alone (the fuzz preset, scripts/fuzz.sh): none of the rest.
+option(RAYLAB_FUZZ "Build only the libFuzzer targets of the loaders (clang; tests/fuzz)" OFF)
+if(RAYLAB_FUZZ)
+  find_package(nlohmann_json 3.10 CONFIG REQUIRED)
+  find_package(tinyobjloader CONFIG REQUIRED)
+  add_subdirectory(tests/fuzz)
+  return()
+endif()
+
 set(RAYLAB_HAVE_CUDA OFF)
 if(RAYLAB_ENABLE_CUDA)
   include(CheckLanguage)

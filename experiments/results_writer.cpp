@@ -60,9 +60,19 @@ std::vector<json> dedupe(const std::vector<json>& records) {
   return out;
 }
 
-ResultsFile read_jsonl(const std::string& path) {
+std::string read_text(const std::string& path) {
   std::ifstream in(path, std::ios::binary);
   if (!in) throw std::runtime_error(path + ": cannot read");
+  std::stringstream ss;
+  ss << in.rdbuf();
+  if (in.bad()) throw std::runtime_error(path + ": cannot read");
+  return ss.str();
+}
+
+}  // namespace
+
+ResultsFile parse_results_jsonl(const std::string& text, const std::string& path) {
+  std::istringstream in(text);
   ResultsFile file;
   file.from_jsonl = true;
   std::string line;
@@ -71,10 +81,10 @@ ResultsFile read_jsonl(const std::string& path) {
   while (std::getline(in, line)) {
     ++number;
     if (line.empty()) continue;
-    json j;
-    try {
-      j = json::parse(line);
-    } catch (const json::parse_error&) {
+    // Without exceptions: a file that is not JSON lines (a pretty-printed document, say) has
+    // thousands of unreadable lines, and a throw per line made reading it slow.
+    const json j = json::parse(line, nullptr, /*allow_exceptions=*/false);
+    if (j.is_discarded()) {
       ++file.skipped_lines;  // a line cut short by a kill
       continue;
     }
@@ -94,12 +104,10 @@ ResultsFile read_jsonl(const std::string& path) {
   return file;
 }
 
-ResultsFile read_document(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) throw std::runtime_error(path + ": cannot read");
+ResultsFile parse_results_document(const std::string& text, const std::string& path) {
   json doc;
   try {
-    doc = json::parse(in);
+    doc = json::parse(text);
   } catch (const json::parse_error& e) {
     throw std::runtime_error(path + ": not valid JSON: " + e.what());
   }
@@ -114,6 +122,8 @@ ResultsFile read_document(const std::string& path) {
   file.header = doc;
   return file;
 }
+
+namespace {
 
 // Error messages may carry bytes that are not UTF-8; replace them rather than lose the record.
 std::string dump_line(const json& j) {
@@ -133,10 +143,10 @@ bool results_exist(const std::string& results_path) {
 
 ResultsFile read_results(const std::string& results_path) {
   if (results_path.ends_with(".jsonl") && std::filesystem::exists(results_path))
-    return read_jsonl(results_path);
+    return parse_results_jsonl(read_text(results_path), results_path);
   std::string jsonl = jsonl_path_for(results_path);
-  if (std::filesystem::exists(jsonl)) return read_jsonl(jsonl);
-  return read_document(results_path);
+  if (std::filesystem::exists(jsonl)) return parse_results_jsonl(read_text(jsonl), jsonl);
+  return parse_results_document(read_text(results_path), results_path);
 }
 
 void write_file_atomically(const std::string& path, const std::string& text) {

@@ -29,6 +29,11 @@ struct ResultsFile {
 ResultsFile read_results(const std::string& results_path);
 bool results_exist(const std::string& results_path);
 
+// As read_results, for text already in memory (a results document, or JSON lines); `path` names
+// it in errors. Used by the fuzz targets.
+ResultsFile parse_results_document(const std::string& text, const std::string& path);
+ResultsFile parse_results_jsonl(const std::string& text, const std::string& path);
+
 class ResultsWriter {
  public:
   // Starts RESULTS.json.jsonl afresh (temporary file + rename): the header, then `carried`

@@ -3,9 +3,10 @@
 # Works as root or through sudo. Idempotent: a second run installs nothing.
 set -euo pipefail
 
+# clang and libclang-rt-dev (libFuzzer, the sanitizers' runtimes): the fuzz preset only.
 packages=(cmake ninja-build g++ git pkg-config libcli11-dev nlohmann-json3-dev libgtest-dev
   libtinyobjloader-dev libstb-dev libpng-dev libembree-dev python3 python3-matplotlib
-  python3-numpy python3-pytest chromium)
+  python3-numpy python3-pytest chromium clang libclang-rt-dev)
 
 missing=()
 for p in "${packages[@]}"; do
