@@ -43,12 +43,28 @@ void fsync_folder_of(const std::string& path) {
   }
 }
 
+// A record is an object with a string id; anything else is not one (and json::value would
+// throw a type error on it, which is not the std::runtime_error naming the file that readers
+// promise).
+bool is_record(const json& j) {
+  if (!j.is_object()) return false;
+  const auto id = j.find("id");
+  return id != j.end() && id->is_string();
+}
+
+// The header's "schema" is the string "raylab-results".
+bool is_results_header(const json& j) {
+  if (!j.is_object()) return false;
+  const auto schema = j.find("schema");
+  return schema != j.end() && schema->is_string() && *schema == "raylab-results";
+}
+
 // Later records with the same id replace earlier ones; order of first appearance is kept.
 std::vector<json> dedupe(const std::vector<json>& records) {
   std::map<std::string, size_t> where;
   std::vector<json> out;
   for (const json& r : records) {
-    std::string id = r.value("id", "");
+    const std::string id = is_record(r) ? r["id"].get<std::string>() : std::string();
     auto it = where.find(id);
     if (it == where.end()) {
       where[id] = out.size();
@@ -89,15 +105,15 @@ ResultsFile parse_results_jsonl(const std::string& text, const std::string& path
       continue;
     }
     if (number == 1) {
-      if (!j.is_object() || j.value("schema", "") != "raylab-results")
+      if (!is_results_header(j))
         throw std::runtime_error(path + ": line 1 is not a raylab-results header");
       file.header = j;
       continue;
     }
-    if (j.is_object() && j.contains("id"))
+    if (is_record(j))
       records.push_back(j);
     else
-      ++file.skipped_lines;
+      ++file.skipped_lines;  // not an object with a string id
   }
   if (file.header.is_null()) throw std::runtime_error(path + ": no header line");
   file.records = dedupe(records);
@@ -108,15 +124,26 @@ ResultsFile parse_results_document(const std::string& text, const std::string& p
   json doc;
   try {
     doc = json::parse(text);
-  } catch (const json::parse_error& e) {
+  } catch (const json::exception& e) {  // parse_error, and out_of_range for a number like 1e999
     throw std::runtime_error(path + ": not valid JSON: " + e.what());
   }
-  if (!doc.is_object() || doc.value("schema", "") != "raylab-results")
-    throw std::runtime_error(path + ": not a raylab-results document");
+  if (!is_results_header(doc)) throw std::runtime_error(path + ": not a raylab-results document");
   ResultsFile file;
-  file.complete = doc.value("complete", false);
-  if (doc.contains("records") && doc["records"].is_array())
-    file.records = dedupe(doc["records"].get<std::vector<json>>());
+  if (doc.contains("complete")) {
+    if (!doc["complete"].is_boolean())
+      throw std::runtime_error(path + ": \"complete\" is not true or false");
+    file.complete = doc["complete"].get<bool>();
+  }
+  if (doc.contains("records")) {
+    if (!doc["records"].is_array())
+      throw std::runtime_error(path + ": \"records\" is not an array");
+    const json& records = doc["records"];
+    for (size_t i = 0; i < records.size(); ++i)
+      if (!is_record(records[i]))
+        throw std::runtime_error(path + ": record " + std::to_string(i + 1) +
+                                 " is not an object with a string \"id\"");
+    file.records = dedupe(records.get<std::vector<json>>());
+  }
   doc.erase("records");
   doc.erase("complete");
   file.header = doc;

@@ -77,5 +77,32 @@ TEST_F(ResultsWriterTest, MissingOrForeignFilesAreErrorsNamingTheFile) {
   EXPECT_THROW(read_results(path_), std::runtime_error);
 }
 
+// Fields of the wrong type, and numbers no double holds, are errors naming the file, not
+// nlohmann's type or range errors (found by scripts/fuzz.sh; tests/fuzz/regressions/results/
+// holds the inputs).
+TEST(ResultsReader, WrongTypesAreErrorsNamingTheFile) {
+  for (const char* text :
+       {R"({"schema": 1})", R"({"schema": "raylab-results", "records": [1]})",
+        R"({"schema": "raylab-results", "records": [{"id": 3}]})",
+        R"({"schema": "raylab-results", "records": [{"status": "ok"}]})",
+        R"({"schema": "raylab-results", "records": {"id": "a"}})",
+        R"({"schema": "raylab-results", "complete": "yes"})",
+        R"({"schema": "raylab-results", "records": [{"id": "a", "x": 1e999}]})"}) {
+    try {
+      parse_results_document(text, "r.json");
+      ADD_FAILURE() << text;
+    } catch (const std::runtime_error& e) {
+      EXPECT_EQ(std::string(e.what()).rfind("r.json: ", 0), 0u) << e.what();
+    }
+  }
+  EXPECT_THROW(parse_results_jsonl("{\"schema\": [1]}\n", "r.jsonl"), std::runtime_error);
+  // In JSON lines a line that is not an object with a string id is skipped, as a cut-short one is.
+  const ResultsFile f = parse_results_jsonl(
+      "{\"schema\": \"raylab-results\"}\n{\"id\": 2}\n[1]\n{\"id\": \"a\"}\n", "r.jsonl");
+  ASSERT_EQ(f.records.size(), 1u);
+  EXPECT_EQ(f.records[0]["id"], "a");
+  EXPECT_EQ(f.skipped_lines, 2u);
+}
+
 }  // namespace
 }  // namespace raylab
