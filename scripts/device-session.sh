@@ -32,6 +32,16 @@
 #                    tools' set-up)
 #   probe-capacity   scripts/probes/probe-l2-capacity.sh (how much of the L2 each tool's process
 #                    can use)
+#   accuracy-tests   build, then the GPU tests of issue 22: the spawning hard cases on every CUDA
+#                    variant (SpawningCase, LightOnTheSurface, the agreement cases), cuda-reference
+#                    against reference (CudaReference), and the fp64 check of the SASS
+#   spawn-cost       cuda-bvh (and cpu-bvh on the 16 cores) on the paper's workload, built from
+#                    .spawn-base/ (the commit before the spawning change: carry it after
+#                    scripts/make-spawn-base.sh) and from this tree, alternating
+#                    (scripts/spawn-cost.sh; ROUNDS, default 5)
+#   sweep-spp-paper  experiments/specs/sweep-spp-paper.json: speed against error of every variant
+#                    at the paper's workload against cuda-reference's 1024-spp fp64 image, and
+#                    its report (the chart's data for reports/baselines/)
 set -uo pipefail
 cd "$(dirname "$0")/.."
 out=${OUT:-out/device-session}
@@ -97,6 +107,26 @@ run_step() {  # name, directory for its logs
     probe-in-ncu) ensure_built "$dir" && OUT=$dir scripts/probes/probe-in-ncu.sh "$bin" ;;
     probe-restack) ensure_built "$dir" && OUT=$dir scripts/probes/probe-restack.sh "$bin" ;;
     probe-capacity) ensure_built "$dir" && OUT=$dir scripts/probes/probe-l2-capacity.sh "$bin" ;;
+    accuracy-tests) ensure_built "$dir" && cd build/gpu || return 1
+      ctest -L gpu -R "SpawningCase|LightOnTheSurface|CudaAgreement|CudaReference" -j 4 \
+        --output-on-failure
+      local tests=$?
+      ctest -R cuda_fp64_check --output-on-failure || return 1
+      return $tests ;;
+    spawn-cost) ensure_built "$dir" || return 1
+      [ -f .spawn-base/COMMIT ] || { echo "no .spawn-base/: scripts/make-spawn-base.sh, carry it"; return 1; }
+      echo "before: $(cat .spawn-base/COMMIT)"
+      # Its results name the base commit, not the tree around it (whose .git cmake would find).
+      (cd .spawn-base && RAYLAB_GIT_COMMIT=$(cat COMMIT) cmake --preset gpu -DBUILD_TESTING=OFF &&
+        cmake --build --preset gpu --target raylab -j "$(nproc)") >"$dir/base-build.log" 2>&1 ||
+        { tail -20 "$dir/base-build.log"; return 1; }
+      scripts/spawn-cost.sh .spawn-base/build/gpu/raylab "$bin" experiments/specs/spawn-cost-gpu.json \
+        "${ROUNDS:-5}" "$dir/gpu" | tee "$dir/spawn-cost-gpu.md" || return 1
+      scripts/spawn-cost.sh .spawn-base/build/gpu/raylab "$bin" experiments/specs/spawn-cost-cpu.json \
+        "${ROUNDS:-5}" "$dir/cpu" | tee "$dir/spawn-cost-cpu.md" ;;
+    sweep-spp-paper) ensure_built "$dir" || return 1
+      "$bin" run experiments/specs/sweep-spp-paper.json -o "$dir/sweep-spp-paper.json" --force &&
+        "$bin" report "$dir/sweep-spp-paper.json" -o "$dir/report" --format md,csv ;;
     *) echo "device-session: unknown step '$name'"; return 2 ;;
   esac
 }
