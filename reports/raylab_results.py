@@ -124,6 +124,7 @@ class Results:
     header: dict[str, Any]
     records: list[Record] = field(default_factory=list)
     warnings: list[str] = field(default_factory=list)
+    flip_info: dict[str, Any] | None = None  # the FLIP sidecar's "flip" object, when merged
 
     @property
     def experiment_name(self) -> str:
@@ -258,7 +259,7 @@ def _record(i: int, raw: Any) -> Record:
             continue
         if not isinstance(e, dict):
             raise ResultsError(f"{where}.{key}: must be an object or null")
-        for k in ("rmse", "relative_mse"):
+        for k in ("rmse", "relative_mse", "flip_mean"):
             if k in e and e[k] is not None and not _is_number(e[k]):
                 raise ResultsError(f"{where}.{key}.{k}: must be a finite number")
     m = raw.get("metrics")
@@ -299,7 +300,59 @@ def _finish(path: str, header: dict[str, Any], raw_records: list[Any],
             raise ResultsError(f"records[{r.index}].id: duplicate of records[{ids[r.id]}] "
                                f"({r.id})")
         ids[r.id] = r.index
-    return Results(path=path, header=header, records=records, warnings=warnings)
+    res = Results(path=path, header=header, records=records, warnings=warnings)
+    merge_flip(res)
+    return res
+
+
+FLIP_SIDECAR_SCHEMA = "raylab-flip"
+ERROR_FIELDS = ("error_vs_same_seed", "error_vs_converged")
+
+
+def flip_sidecar_path(path: str) -> str:
+    for ext in (".json.jsonl", ".jsonl", ".json"):
+        if path.endswith(ext):
+            return path[: -len(ext)] + ".flip.json"
+    return path + ".flip.json"
+
+
+def merge_flip(res: Results) -> int:
+    """Merges RESULTS.flip.json (flip_errors.py; docs/results-schema.md) into the records:
+    each error object its sidecar entry has gets `flip_mean`. An entry counts only for the
+    record whose `image` it names, and only while that file (when present) has the size it had
+    when FLIP was computed. Returns the number of values merged; a missing or unreadable sidecar
+    merges none (FLIP is an addition: the rest of the file reads as before)."""
+    side = flip_sidecar_path(res.path)
+    if not os.path.isfile(side):
+        return 0
+    try:
+        with open(side, encoding="utf-8") as f:
+            doc = json.load(f)
+    except (OSError, json.JSONDecodeError) as e:
+        res.warnings.append(f"{side}: ignored ({getattr(e, 'msg', None) or e})")
+        return 0
+    entries = doc.get("records") if isinstance(doc, dict) and \
+        doc.get("schema") == FLIP_SIDECAR_SCHEMA else None
+    if not isinstance(entries, dict):
+        res.warnings.append(f"{side}: ignored (not a {FLIP_SIDECAR_SCHEMA} document)")
+        return 0
+    res.flip_info = doc.get("flip") if isinstance(doc.get("flip"), dict) else {}
+    merged = 0
+    for rec in res.records:
+        entry = entries.get(rec.id)
+        if not isinstance(entry, dict) or entry.get("image") != rec.raw.get("image"):
+            continue
+        image = res.resolve(rec.raw["image"]) if rec.raw.get("image") else None
+        stamp = entry.get("image_stamp")
+        if image and os.path.isfile(image) and isinstance(stamp, list) and stamp and \
+                os.path.getsize(image) != stamp[0]:
+            continue  # the image was rewritten since: this value is not its FLIP
+        for fld in ERROR_FIELDS:
+            e, err = entry.get(fld), rec.raw.get(fld)
+            if isinstance(e, dict) and isinstance(err, dict) and _is_number(e.get("flip_mean")):
+                err["flip_mean"] = float(e["flip_mean"])
+                merged += 1
+    return merged
 
 
 def load(path: str) -> Results:
