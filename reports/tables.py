@@ -4,12 +4,20 @@ A `Table` holds what is shown (formatted cells, units included) and, separately,
 behind it (`data`, one dict per row, raw values in the unit named by the key) for CSV. The
 builders know nothing about output formats; the writers know nothing about results.
 
-- Table 2 (one per point): variant, time (median by default), spread (min - max and standard
-  deviation), runs, relative time against the first variant (or `baseline_variant`).
+- Summary (one per sweep, or per group of unswept points): the swept values down the rows,
+  the variants across, each with its median time and noise, its speed-up against the baseline
+  variant, and its error against the reference. What the report leads with.
+- Table 2 (one per point that no sweep covers): variant, time (median by default), spread (min -
+  max and standard deviation), runs, relative time against the baseline variant.
 - Table 1 (one per point with metrics): metric, description, value per variant.
-- Sweep tables (spheres, depth, spp): time and rays per second against the swept parameter,
-  with the image error where the record has one.
+- Sweep tables (one per sweep: the records that differ only in spheres, depth and spp, and the
+  variant): the swept values down the rows, the variants across, for time, rays per second
+  and error.
 - Failed points: every failed record and its reason.
+
+The baseline variant is `baseline_variant` (--baseline-variant), else the spec's "baseline",
+else the paper's baseline (cpu-baseline, or cuda-baseline on a file without it), else the first
+variant in the file.
 """
 
 from __future__ import annotations
@@ -26,6 +34,7 @@ from raylab_results import Record, Results
 
 SWEEP_AXES = ("spheres", "depth", "spp")
 AXIS_LABEL = {"spheres": "Spheres", "depth": "Max depth", "spp": "Samples per pixel"}
+AXIS_SHORT = {"spheres": "Spheres", "depth": "Depth", "spp": "spp"}
 AXIS_CAPTION = {"spheres": "sphere count", "depth": "max depth", "spp": "samples per pixel"}
 
 # The paper's metric names (nvprof) and what they mean; other names print their source metric.
@@ -75,6 +84,7 @@ METRIC_ORDER = list(METRIC_DESCRIPTIONS)
 class Column:
     header: str
     numeric: bool = True
+    group: str | None = None  # a header spanning adjacent columns (the variant, the quantity)
 
 
 @dataclass
@@ -87,6 +97,9 @@ class Table:
     data: list[dict[str, Any]] = field(default_factory=list)  # CSV: raw values, units in keys
     notes: list[str] = field(default_factory=list)
     kind: str = ""
+    # (row, column) -> CSS class of the cell in HTML ("best": the fastest at that row)
+    cell_classes: dict[tuple[int, int], str] = field(default_factory=dict)
+    records: list[Record] = field(default_factory=list)  # the records it shows
 
 
 @dataclass
@@ -121,6 +134,28 @@ def describe_point(params: dict[str, Any], exclude: Iterable[str] = ("variant",)
     if "seed" in p:
         parts.append(f"seed {p.pop('seed')}")
     parts += [f"{k} {units.param(v)}" for k, v in sorted(p.items())]
+    return ", ".join(parts)
+
+
+def short_point(params: dict[str, Any], keys: Iterable[str] | None = None) -> str:
+    """A point in few words, for lists: 'paper-random, 300 spheres, 4 spp'."""
+    p = params if keys is None else {k: params[k] for k in keys if k in params}
+    parts = []
+    if "scene" in p:
+        parts.append(str(p["scene"]))
+    if "spheres" in p:
+        parts.append(f"{units.param(p['spheres'])} spheres")
+    if "width" in p and "height" in p:
+        parts.append(f"{p['width']}\u00d7{p['height']}")
+    if "depth" in p:
+        parts.append(f"depth {units.param(p['depth'])}")
+    if "spp" in p:
+        parts.append(f"{units.param(p['spp'])} spp")
+    if "seed" in p:
+        parts.append(f"seed {p['seed']}")
+    parts += [f"{k} {units.param(v)}" for k, v in sorted(p.items())
+              if k not in ("scene", "spheres", "width", "height", "depth", "spp", "seed",
+                           "variant")]
     return ", ".join(parts)
 
 
@@ -169,11 +204,31 @@ def _stat_header(opts: Options) -> str:
     return f"{opts.stat.capitalize()} time"
 
 
+PAPER_BASELINES = ("cpu-baseline", "cuda-baseline")
+
+
+def spec_baseline(results: Results) -> str | None:
+    spec = (results.header.get("experiment") or {}).get("spec")
+    b = spec.get("baseline") if isinstance(spec, dict) else None
+    return b if isinstance(b, str) and b else None
+
+
 def _baseline(results: Results, opts: Options) -> str | None:
+    """--baseline-variant, else the spec's "baseline", else the paper's baseline, else the
+    first variant in the file."""
+    variants = results.variants()
     if opts.baseline_variant:
         return opts.baseline_variant
-    variants = results.variants()
+    b = spec_baseline(results)
+    if b in variants:
+        return b
+    for b in PAPER_BASELINES:
+        if b in variants:
+            return b
     return variants[0] if variants else None
+
+
+baseline_variant = _baseline
 
 
 def check_options(results: Results, opts: Options) -> None:
@@ -282,7 +337,8 @@ def table1(results: Results, group: list[Record], key: str) -> Table | None:
 # Sweeps
 
 def sweep_groups(records: list[Record], axis: str) -> list[list[Record]]:
-    """Groups of ok records that differ only in `axis` (and the variant), two values or more."""
+    """Groups of records that differ only in `axis` (and the variant), two values or more: the
+    slices the charts draw."""
     out = []
     for g in group_points([r for r in records if axis in r.params], ("variant", axis)):
         if len({repr(r.params[axis]) for r in g}) >= 2:
@@ -294,60 +350,227 @@ def _axis_sort(v: Any):
     return (0, v) if isinstance(v, (int, float)) else (1, str(v))
 
 
-def sweep_table(results: Results, group: list[Record], axis: str, opts: Options,
-                key: str) -> Table:
-    order = {v: i for i, v in enumerate(results.variants())}
-    recs = sorted(group, key=lambda r: (_axis_sort(r.params[axis]), order[r.variant]))
-    has_error = any(r.image_error() for r in recs)
+def sweep_sets(records: list[Record]) -> list[tuple[list[Record], list[str]]]:
+    """The sweeps of a file: records that differ only in the swept axes (spheres, depth, spp)
+    and the variant, with the axes that take two values or more among them. A full grid (every
+    combination of those values) is one sweep; points that vary one axis at a time (a star of
+    1-D sweeps around a centre point) are one sweep per axis. A group where no axis varies has
+    `[]`: its points are not a sweep (each gets its Table 2)."""
+    out = []
+    for g in group_points(records, ("variant",) + SWEEP_AXES):
+        axes = [a for a in SWEEP_AXES if len({repr(r.params.get(a)) for r in g}) >= 2]
+        combos = {tuple(repr(r.params.get(a)) for a in axes) for r in g}
+        grid = 1
+        for a in axes:
+            grid *= len({repr(r.params.get(a)) for r in g})
+        if len(axes) <= 1 or len(combos) == grid:
+            out.append((g, axes))
+            continue
+        covered: set[int] = set()
+        for a in axes:
+            for s in sweep_groups(g, a):
+                out.append((s, [a]))
+                covered |= {id(r) for r in s}
+        rest = [r for r in g if id(r) not in covered]
+        if rest:
+            out.append((rest, []))
+    return out
+
+
+def _rows_by_axes(group: list[Record], axes: list[str]) -> list[tuple[tuple, dict[str, Record]]]:
+    """The group's points in axis order: (axis values, variant -> record)."""
+    rows: dict[tuple, dict[str, Record]] = {}
+    for r in group:
+        rows.setdefault(tuple(r.params.get(a) for a in axes), {})[r.variant] = r
+    return sorted(rows.items(), key=lambda kv: tuple(_axis_sort(v) for v in kv[0]))
+
+
+ERROR_FIELD_LABEL = {"error_vs_converged": "vs converged", "error_vs_same_seed": "vs same seed"}
+ERROR_METRIC_LABEL = {"flip_mean": "FLIP", "rmse": "RMSE", "relative_mse": "Relative MSE"}
+
+
+def error_choice(records: list[Record], metric: str | None = None) -> tuple[str, str] | None:
+    """Which error the summaries show: (field, metric). Against the converged image where
+    measured (total error), else the same-seed reference; FLIP where computed, else RMSE
+    (`metric` forces one)."""
+    for fld in ("error_vs_converged", "error_vs_same_seed"):
+        errs = [r.image_error(fld) for r in records if r.ok and r.image_error(fld)]
+        if not errs:
+            continue
+        for m in ([metric] if metric else ["flip_mean", "rmse"]):
+            if any(e.get(m) is not None for e in errs):
+                return fld, m
+    return None
+
+
+def error_label(choice: tuple[str, str] | None) -> str:
+    if not choice:
+        return "Error"
+    return f"{ERROR_METRIC_LABEL.get(choice[1], choice[1])} {ERROR_FIELD_LABEL[choice[0]]}"
+
+
+def error_value(rec: Record, choice: tuple[str, str] | None) -> float | None:
+    if not choice or not rec.ok:
+        return None
+    e = rec.image_error(choice[0]) or {}
+    v = e.get(choice[1])
+    return float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) else None
+
+
+def rel_noise(t) -> float:
+    """stddev / median of the timed runs (the runner's rel_noise uses the mean; close)."""
+    return t.stddev / t.median if t and t.median else 0.0
+
+
+def _variants_in(results: Results, group: list[Record]) -> list[str]:
+    present = {r.variant for r in group}
+    return [v for v in results.variants() if v in present]
+
+
+def _axes_caption(group: list[Record], axes: list[str]) -> str:
+    return describe_point(group[0].params, ("variant",) + tuple(axes))
+
+
+def sweep_table(results: Results, group: list[Record], axes: list[str], opts: Options,
+                key: str, metric: str | None = None) -> Table:
+    """One table per sweep: the swept values down the rows, the variants across, for time,
+    rays per second and error."""
+    variants = _variants_in(results, group)
+    rows_by = _rows_by_axes(group, axes)
+    choice = error_choice(group, metric)
     stat = _stat_header(opts)
-    base_name = _baseline(results, opts)
-    # The baseline's time at each value of the axis, for the relative times.
-    base_t = {repr(r.params[axis]): r.time(opts.time).get(opts.stat)
-              for r in recs if r.ok and r.variant == base_name}
-    columns = [Column(AXIS_LABEL.get(axis, axis)), Column("Variant", numeric=False),
-               Column(stat), Column("Min \u2013 max"), Column("Rays per second"),
-               Column(f"Relative time (vs {base_name})")]
-    if has_error:
-        columns += [Column("RMSE vs converged"), Column("Relative MSE vs converged")]
+    columns = [Column(AXIS_LABEL.get(a, a)) for a in axes]
+    columns += [Column(v, group=stat) for v in variants]
+    columns += [Column(v, group="Rays per second") for v in variants]
+    if choice:
+        columns += [Column(v, group=error_label(choice)) for v in variants]
+    # CSV: the shown error first, then the others any record of the sweep has.
+    metrics = [choice[1]] + [m for m in ("flip_mean", "rmse", "relative_mse", "psnr_db")
+                             if m != choice[1] and any(
+                                 (r.image_error(choice[0]) or {}).get(m) is not None
+                                 for r in group if r.ok)] if choice else []
     rows, data, notes = [], [], []
-    for r in recs:
-        row = [units.param(r.params[axis]), r.variant]
-        d: dict[str, Any] = {axis: r.params[axis], "variant": r.variant,
-                             "status": r.status}
-        if not r.ok:
-            row += ["failed"] + [units.MISSING] * (len(columns) - 3)
-            notes.append(f"{r.variant} at {axis} {units.param(r.params[axis])} failed: "
-                         f"{r.error}")
-            d["error"] = r.error
-        else:
+    for values, by_variant in rows_by:
+        row = [units.param(v) for v in values]
+        d: dict[str, Any] = dict(zip(axes, values))
+        times, rates, errs = [], [], []
+        for v in variants:
+            r = by_variant.get(v)
+            if r is None:
+                times.append(units.MISSING)
+                rates.append(units.MISSING)
+                errs.append(units.MISSING)
+                d[f"{v}.status"] = "not run"
+                continue
+            d[f"{v}.status"] = r.status
+            if not r.ok:
+                times.append("failed")
+                rates.append(units.MISSING)
+                errs.append(units.MISSING)
+                where = ", ".join(f"{AXIS_CAPTION.get(a, a)} {units.param(x)}"
+                                  for a, x in zip(axes, values))
+                notes.append(f"{v} at {where} failed: {r.error}")
+                continue
             t = r.time(opts.time)
-            value = t.get(opts.stat)
-            base = base_t.get(repr(r.params[axis]))
-            rel = (value / base - 1.0) if base else None
-            row += [units.time(value), units.time_range(t.min, t.max),
-                    units.si(r.rays_per_second, "rays/s"), units.relative(rel)]
-            d.update({f"{opts.stat}_ms": value, "min_ms": t.min, "max_ms": t.max,
-                      "rays_per_second": r.rays_per_second,
-                      "relative_time_pct": None if rel is None else round(rel * 100, 6)})
-            if has_error:
-                e = r.image_error() or {}
-                row += [units.sig(e["rmse"]) if e.get("rmse") is not None else units.MISSING,
-                        units.sig(e["relative_mse"]) if e.get("relative_mse") is not None
-                        else units.MISSING]
-                d.update({"rmse": e.get("rmse"), "relative_mse": e.get("relative_mse")})
+            times.append(units.time(t.get(opts.stat)))
+            rates.append(units.si(r.rays_per_second, "rays/s"))
+            ev = error_value(r, choice)
+            errs.append(units.sig(ev) if ev is not None else units.MISSING)
+        for v in variants:
+            r = by_variant.get(v)
+            ok = r is not None and r.ok
+            t = r.time(opts.time) if ok else None
+            d[f"{v}.{opts.stat}_ms"] = t.get(opts.stat) if ok else None
+            d[f"{v}.rel_noise"] = round(rel_noise(t), 6) if ok else None
+        for v in variants:
+            r = by_variant.get(v)
+            d[f"{v}.rays_per_second"] = r.rays_per_second if r is not None and r.ok else None
+        for m in metrics:
+            for v in variants:
+                r = by_variant.get(v)
+                e = (r.image_error(choice[0]) or {}) if r is not None and r.ok else {}
+                d[f"{v}.{m}"] = e.get(m)
+        row += times + rates + (errs if choice else [])
         rows.append(row)
         data.append(d)
-    caption = (f"Time and rays per second against {AXIS_CAPTION.get(axis, axis)} "
-               f"({describe_point(group[0].params, ('variant', axis))}); "
-               f"{time_description(opts)}; rays per second as the runner measured them (median "
-               f"kernel time for GPU variants where measured, else median wall time).")
-    if has_error:
-        caption += " Error against the converged reference image (linear radiance, unitless)."
+    swept = ", ".join(AXIS_CAPTION.get(a, a) for a in axes)
+    caption = (f"Time, rays per second and error against {swept} "
+               f"({_axes_caption(group, axes)}); {time_description(opts)}; rays per second as "
+               f"the runner measured them (median kernel time for GPU variants where measured, "
+               f"else median wall time).")
+    if choice:
+        caption += (f" Error: {error_label(choice)}"
+                    + (" (mean HDR-FLIP, NVIDIA flip-evaluator)" if choice[1] == "flip_mean"
+                       else " (linear radiance)") + ".")
     hw = hardware_line(results, group)
     if hw:
         caption += f" {hw}."
-    return Table(key=key, title=f"Sweep: {AXIS_CAPTION.get(axis, axis)}", caption=caption,
-                 columns=columns, rows=rows, data=data, notes=notes, kind=f"sweep-{axis}")
+    return Table(key=key, title=f"Sweep: {swept}", caption=caption, columns=columns, rows=rows,
+                 data=data, notes=notes, kind="sweep-" + "-".join(axes), records=list(group))
+
+
+def summary_table(results: Results, group: list[Record], axes: list[str], opts: Options,
+                  key: str, metric: str | None = None) -> Table:
+    """The headline: per point (the swept values down the rows; an unswept group has one row
+    per point), per variant its median time with the noise, its speed-up against the baseline
+    variant at that point, and its error."""
+    variants = _variants_in(results, group)
+    base_name = _baseline(results, opts)
+    choice = error_choice(group, metric)
+    label_keys = axes or [k for k in varying_keys(group) if k != "variant"]
+    rows_by = _rows_by_axes(group, label_keys)
+    columns = [Column(AXIS_SHORT.get(a, a)) for a in label_keys] or [Column("Point", False)]
+    sub = ["Time", "\u00d7"] + ([error_label(choice).split(" vs ")[0]] if choice else [])
+    for v in variants:
+        columns += [Column(h, group=v) for h in sub]
+    rows, data, classes = [], [], {}
+    for i, (values, by_variant) in enumerate(rows_by):
+        row = [units.param(v) for v in values] if label_keys else ["(the one point)"]
+        d: dict[str, Any] = dict(zip(label_keys, values))
+        base = by_variant.get(base_name)
+        base_t = base.time(opts.time).get(opts.stat) if base is not None and base.ok else None
+        best, best_t = None, None
+        for v in variants:
+            r = by_variant.get(v)
+            if r is None or not r.ok:
+                row += ["failed" if r is not None else units.MISSING] + \
+                    [units.MISSING] * (len(sub) - 1)
+                d.update({f"{v}.status": "failed" if r is not None else "not run"})
+                continue
+            t = r.time(opts.time)
+            value = t.get(opts.stat)
+            noise = rel_noise(t)
+            speedup = base_t / value if base_t and value else None
+            ev = error_value(r, choice)
+            row += [f"{units.time(value)} \u00b1{units.sig(noise * 100, 2)}%",
+                    units.speedup(speedup)] + ([units.sig(ev) if ev is not None
+                                                else units.MISSING] if choice else [])
+            d.update({f"{v}.status": "ok", f"{v}.{opts.stat}_ms": value,
+                      f"{v}.rel_noise": round(noise, 6), f"{v}.speedup": speedup})
+            if choice:
+                d[f"{v}.{choice[1]}"] = ev
+            if best_t is None or value < best_t:
+                best, best_t = v, value
+        if best is not None:
+            col = len(row) - len(variants) * len(sub) + variants.index(best) * len(sub)
+            classes[(i, col)] = "best"
+            classes[(i, col + 1)] = "best"
+            d["fastest"] = best
+        rows.append(row)
+        data.append(d)
+    what = (f"against {', '.join(AXIS_CAPTION.get(a, a) for a in axes)}" if axes
+            else "at each point")
+    caption = (f"Summary {what} ({_axes_caption(group, axes) if axes else describe_point(group[0].params, ['variant'] + label_keys)}): "
+               f"{time_description(opts)} \u00b1 standard deviation over median; \u00d7: "
+               f"speed-up, {base_name}'s time / the variant's at the same point"
+               + (f"; {error_label(choice)}" + (" (mean HDR-FLIP)" if choice[1] == "flip_mean"
+                                                 else "") if choice else "")
+               + ". The fastest at each point is marked.")
+    hw = hardware_line(results, group)
+    if hw:
+        caption += f" {hw}."
+    return Table(key=key, title="Summary", caption=caption, columns=columns, rows=rows,
+                 data=data, kind="summary", cell_classes=classes, records=list(group))
 
 
 def failures_table(results: Results) -> Table | None:
@@ -364,33 +587,64 @@ def failures_table(results: Results) -> Table | None:
                  rows=rows, data=data, kind="failed")
 
 
-def build_tables(results: Results, opts: Options | None = None) -> list[Table]:
+def summary_tables(results: Results, opts: Options | None = None,
+                   metric: str | None = None) -> list[Table]:
+    """The headline tables: one per sweep, and one per group of points no sweep covers."""
+    opts = opts or Options()
+    keys = varying_keys(results.records)
+    out = []
+    for g, axes in sweep_sets(results.records):
+        s = slug(g[0].params, [k for k in keys if k not in axes])
+        out.append(summary_table(results, g, axes, opts, key="summary" + (f"-{s}" if s else ""),
+                                 metric=metric))
+    return out
+
+
+def build_tables(results: Results, opts: Options | None = None,
+                 metric: str | None = None, summaries: bool = False) -> list[Table]:
+    """Table 2 per unswept point, Table 1 per point with metrics, one table per sweep, the
+    failed points; with `summaries`, the summary tables first."""
     opts = opts or Options()
     check_options(results, opts)
-    tables: list[Table] = []
+    tables: list[Table] = summary_tables(results, opts, metric) if summaries else []
     keys = varying_keys(results.records)
-    sweeps = {axis: sweep_groups(results.records, axis) for axis in SWEEP_AXES}
-    swept = {id(r) for groups in sweeps.values() for g in groups for r in g}
+    sets = sweep_sets(results.records)
+    swept = {id(r) for g, axes in sets if axes for r in g}
     points = group_points(results.records)
     for g in points:
         if not opts.per_point and all(id(r) in swept for r in g):
             continue
         s = slug(g[0].params, keys)
-        tables.append(table2(results, g, opts, key="table2" + (f"-{s}" if s else "")))
+        t = table2(results, g, opts, key="table2" + (f"-{s}" if s else ""))
+        t.records = list(g)
+        tables.append(t)
     for g in points:
         s = slug(g[0].params, keys)
         t = table1(results, g, key="table1" + (f"-{s}" if s else ""))
         if t:
+            t.records = list(g)
             tables.append(t)
-    for axis, groups in sweeps.items():
-        for g in groups:
-            s = slug(g[0].params, [k for k in keys if k != axis])
-            tables.append(sweep_table(results, g, axis, opts,
-                                      key=f"sweep-{axis}" + (f"-{s}" if s else "")))
+    for g, axes in sets:
+        if not axes:
+            continue
+        s = slug(g[0].params, [k for k in keys if k not in axes])
+        tables.append(sweep_table(results, g, axes, opts,
+                                  key="sweep-" + "-".join(axes) + (f"-{s}" if s else ""),
+                                  metric=metric))
     f = failures_table(results)
     if f:
         tables.append(f)
     return tables
+
+
+def shared_notes(tables: list[Table]) -> list[str]:
+    """Notes that two tables or more carry (a CPU variant's "hardware counters unavailable" at
+    every point): said once, after the tables, instead of under each."""
+    seen: dict[str, int] = {}
+    for t in tables:
+        for n in dict.fromkeys(t.notes):
+            seen[n] = seen.get(n, 0) + 1
+    return [n for n, c in seen.items() if c > 1]
 
 
 # ---------------------------------------------------------------------------------------------
@@ -400,20 +654,33 @@ def _md_cell(text: str) -> str:
     return text.replace("|", "\\|")
 
 
-def to_markdown(tables: list[Table], heading: str | None = None) -> str:
+def column_header(c: Column) -> str:
+    """A column's header on one line (Markdown has one header row): 'group: header'."""
+    return f"{c.group}: {c.header}" if c.group else c.header
+
+
+def to_markdown(tables: list[Table], heading: str | None = None,
+                preamble: list[str] | None = None) -> str:
     out = []
     if heading:
         out += [f"# {heading}", ""]
+    if preamble:
+        out += preamble + [""]
+    common = set(shared_notes(tables))
     for t in tables:
         out += [f"## {t.title}", "", t.caption, ""]
-        out.append("| " + " | ".join(_md_cell(c.header) for c in t.columns) + " |")
+        out.append("| " + " | ".join(_md_cell(column_header(c)) for c in t.columns) + " |")
         out.append("|" + "|".join("---:" if c.numeric else ":---" for c in t.columns) + "|")
         for row in t.rows:
             out.append("| " + " | ".join(_md_cell(c) for c in row) + " |")
-        if t.notes:
+        notes = [n for n in t.notes if n not in common]
+        if notes:
             out.append("")
-            out += [f"- {n}" for n in t.notes]
+            out += [f"- {n}" for n in notes]
         out.append("")
+    if common:
+        out += ["## Notes", "", "Notes that hold for several tables above:", ""]
+        out += [f"- {n}" for n in sorted(common)] + [""]
     return "\n".join(out)
 
 
@@ -456,8 +723,16 @@ def to_latex(tables: list[Table]) -> str:
                 f"\\caption{{{latex_escape(re.sub(r'^Table [0-9]+: ', '', t.title))}. "
                 f"{latex_escape(t.caption)}}}",
                 f"\\label{{tab:{t.key}}}",
-                f"\\begin{{tabular}}{{{spec}}}", "\\toprule",
-                " & ".join(latex_escape(c.header) for c in t.columns) + " \\\\", "\\midrule"]
+                f"\\begin{{tabular}}{{{spec}}}", "\\toprule"]
+        if any(c.group for c in t.columns):
+            cells, rules = [], []
+            for start, span, name in column_groups(t.columns):
+                cells.append(f"\\multicolumn{{{span}}}{{c}}{{{latex_escape(name)}}}" if name
+                             else " & ".join([""] * span))
+                if name:
+                    rules.append(f"\\cmidrule(lr){{{start + 1}-{start + span}}}")
+            out += [" & ".join(cells) + " \\\\", " ".join(rules)]
+        out += [" & ".join(latex_escape(c.header) for c in t.columns) + " \\\\", "\\midrule"]
         out += [" & ".join(latex_cell(c) for c in row) + " \\\\" for row in t.rows]
         out += ["\\bottomrule", "\\end{tabular}"]
         if t.notes:
@@ -466,19 +741,44 @@ def to_latex(tables: list[Table]) -> str:
     return "\n".join(out)
 
 
-def to_html(table: Table) -> str:
+def column_groups(columns: list[Column]) -> list[tuple[int, int, str | None]]:
+    """Runs of adjacent columns with one group: (first index, count, group or None)."""
+    out: list[tuple[int, int, str | None]] = []
+    for i, c in enumerate(columns):
+        if out and out[-1][2] == c.group and c.group is not None:
+            out[-1] = (out[-1][0], out[-1][1] + 1, c.group)
+        else:
+            out.append((i, 1, c.group))
+    return out
+
+
+def to_html(table: Table, skip_notes: set[str] | frozenset = frozenset(),
+            css_class: str = "results") -> str:
     e = html.escape
-    out = [f'<table class="results" id="{e(table.key)}">',
-           f"<caption><b>{e(table.title)}.</b> {e(table.caption)}</caption>", "<thead><tr>"]
-    out += [f'<th class="{"num" if c.numeric else "text"}">{e(c.header)}</th>'
-            for c in table.columns]
-    out.append("</tr></thead><tbody>")
-    for row in table.rows:
+    out = [f'<table class="{e(css_class)}" id="{e(table.key)}">',
+           f"<caption><b>{e(table.title)}.</b> {e(table.caption)}</caption>", "<thead>"]
+    grouped = any(c.group for c in table.columns)
+    if grouped:
         out.append("<tr>" + "".join(
-            f'<td class="{"num" if c.numeric else "text"}">{e(v)}</td>'
-            for c, v in zip(table.columns, row)) + "</tr>")
+            f'<th class="group" colspan="{span}">{e(name)}</th>' if name else
+            f'<th class="blank" colspan="{span}"></th>'
+            for _, span, name in column_groups(table.columns)) + "</tr>")
+    out.append("<tr>")
+    starts = {start for start, _, name in column_groups(table.columns) if name} if grouped \
+        else set()
+
+    def cls(i: int, c: Column, extra: str = "") -> str:
+        names = ["num" if c.numeric else "text"] + (["first"] if i in starts else [])
+        return " ".join(names + ([extra] if extra else []))
+    out += [f'<th class="{cls(i, c)}">{e(c.header)}</th>' for i, c in enumerate(table.columns)]
+    out.append("</tr></thead><tbody>")
+    for r, row in enumerate(table.rows):
+        out.append("<tr>" + "".join(
+            f'<td class="{cls(i, c, table.cell_classes.get((r, i), ""))}">{e(v)}</td>'
+            for i, (c, v) in enumerate(zip(table.columns, row))) + "</tr>")
     out.append("</tbody></table>")
-    if table.notes:
-        out.append('<ul class="notes">' + "".join(f"<li>{e(n)}</li>" for n in table.notes) +
+    notes = [n for n in table.notes if n not in skip_notes]
+    if notes:
+        out.append('<ul class="notes">' + "".join(f"<li>{e(n)}</li>" for n in notes) +
                    "</ul>")
     return "\n".join(out)

@@ -150,3 +150,10 @@ def metric(value: float | None, unit: str) -> str:
 
 def ms_label(unit: str = "ms") -> str:
     return f"Time ({unit})"
+
+
+def speedup(ratio: float | None) -> str:
+    """A speed-up (baseline time / this time): '12.3\u00d7', '1.00\u00d7', '0.512\u00d7'."""
+    if ratio is None or not math.isfinite(ratio):
+        return MISSING
+    return f"{sig(ratio)}\u00d7"
