@@ -35,7 +35,21 @@ plt.rcParams.update({"svg.hashsalt": "raylab", "svg.fonttype": "none", "figure.d
                      "grid.alpha": 0.3, "font.size": 9})
 MARKERS = "osD^vP*Xh<>"
 ERROR_LABEL = {"rmse": "RMSE vs converged image (linear radiance)",
-               "relative_mse": "Relative MSE vs converged image (unitless)"}
+               "relative_mse": "Relative MSE vs converged image (unitless)",
+               "flip_mean": "Mean FLIP vs converged image (HDR-FLIP, 0 to 1)"}
+ERROR_METRICS = {"rmse": "rmse", "relative_mse": "relative_mse", "flip": "flip_mean",
+                 "flip_mean": "flip_mean"}
+
+
+def pick_error_metric(records: list[Record], requested: str = "auto") -> str:
+    """The speed-against-error chart's error: `requested`, or with "auto" mean FLIP where
+    computed for every record that has an error, else RMSE."""
+    if requested != "auto":
+        return ERROR_METRICS.get(requested, requested)
+    errs = [r.image_error() for r in records if r.ok and r.image_error()]
+    if errs and all(e.get("flip_mean") is not None for e in errs):
+        return "flip_mean"
+    return "rmse"
 
 
 def fit_slope(x: list[float], y: list[float]) -> float | None:
@@ -159,7 +173,8 @@ def sweep_chart(results: Results, group: list[Record], axis: str, opts: tables.O
             "xlabel": ax.get_xlabel(), "ylabel": ylabel,
             "xscale": "log" if axis == "spheres" else "linear",
             "yscale": "log" if log_y else "linear", "series": series, "files": files,
-            "point": fixed}
+            "point": fixed, "records": [r.id for r in group],
+            "params": {k: v for k, v in group[0].params.items() if k not in ("variant", axis)}}
 
 
 def error_groups(records: list[Record], metric: str) -> list[list[Record]]:
@@ -206,7 +221,8 @@ def speed_error_chart(results: Results, group: list[Record], opts: tables.Option
             "error_metric": metric, "series": series,
             "pareto": [{"variant": t[0], "spp": t[1], "time_ms": x, "error": y}
                        for x, y, t in front],
-            "files": files, "point": fixed}
+            "files": files, "point": fixed, "records": [r.id for r in group],
+            "params": {k: v for k, v in group[0].params.items() if k not in ("variant", "spp")}}
 
 
 def metric_chart(results: Results, group: list[Record], outdir: str,
@@ -250,14 +266,19 @@ def metric_chart(results: Results, group: list[Record], outdir: str,
     fig.suptitle(title + "\n" + tables.describe_point(group[0].params), fontsize=9)
     fig.tight_layout()
     files = _save(fig, outdir, name)
+    gpu = any(isinstance((r.raw.get("metrics") or {}).get("values"), dict) and
+              (r.raw.get("metrics") or {}).get("values") for r in recs)
     return {"name": name, "kind": "metrics", "title": title, "xlabel": "variant",
             "ylabel": "metric value (unit per panel)", "series": series, "files": files,
-            "point": tables.describe_point(group[0].params)}
+            "point": tables.describe_point(group[0].params), "records": [r.id for r in group],
+            "params": {k: v for k, v in group[0].params.items() if k != "variant"},
+            "gpu_metrics": gpu}
 
 
 def draw_charts(results: Results, outdir: str, opts: tables.Options | None = None,
-                error_metric: str = "rmse") -> list[dict[str, Any]]:
+                error_metric: str = "auto") -> list[dict[str, Any]]:
     opts = opts or tables.Options()
+    error_metric = pick_error_metric(results.records, error_metric)
     os.makedirs(outdir, exist_ok=True)
     keys = tables.varying_keys(results.records)
     charts = []
