@@ -1,4 +1,5 @@
-// Runs one of raylab's Python scripts (reports/*.py) with Debian's /usr/bin/python3, arguments
+// Runs one of raylab's Python scripts (reports/*.py) with the project's .venv python when it
+// exists (scripts/install-deps.sh), else Debian's /usr/bin/python3, arguments
 // passed as argv entries (no shell in between), and returns its exit status.
 #pragma once
 

@@ -1,11 +1,33 @@
 #!/usr/bin/env bash
-# Installs what raylab needs from Debian/Ubuntu packages; skips what is already there.
-# Works as root or through sudo. Idempotent: a second run installs nothing.
+# Installs what raylab needs from Debian/Ubuntu packages, then the one PyPI package Debian
+# lacks (NVIDIA's flip-evaluator, for FLIP in the reports) into the project's virtual
+# environment .venv/ (git-ignored, made with --system-site-packages so Debian's numpy and
+# matplotlib stay the ones used). Skips what is already there; works as root or through sudo.
+# Idempotent: a second run installs nothing. Without network to PyPI the venv step warns and
+# the reports still work (they say that FLIP is missing).
 set -euo pipefail
+cd "$(dirname "$0")/.."
+
+# Pinned: the records' flip_mean values are this version's (docs/results-schema.md).
+FLIP_EVALUATOR_VERSION=1.7
 
 packages=(cmake ninja-build g++ git pkg-config libcli11-dev nlohmann-json3-dev libgtest-dev
   libtinyobjloader-dev libstb-dev libpng-dev libembree-dev python3 python3-matplotlib
-  python3-numpy python3-pytest chromium)
+  python3-numpy python3-pil python3-pytest python3-venv chromium)
+
+install_venv() {
+  local py=.venv/bin/python3
+  if [ -x "$py" ] && "$py" -c "import importlib.metadata as m, sys; sys.exit(m.version('flip-evaluator') != '$FLIP_EVALUATOR_VERSION')" 2>/dev/null; then
+    echo "install-deps: .venv has flip-evaluator $FLIP_EVALUATOR_VERSION"
+    return 0
+  fi
+  echo "install-deps: installing flip-evaluator $FLIP_EVALUATOR_VERSION into .venv"
+  if ! { [ -x "$py" ] || /usr/bin/python3 -m venv --system-site-packages .venv; } ||
+     ! "$py" -m pip install -q --disable-pip-version-check \
+         "flip-evaluator==$FLIP_EVALUATOR_VERSION"; then
+    echo "install-deps: warning: could not install flip-evaluator in .venv; reports will say FLIP is missing" >&2
+  fi
+}
 
 missing=()
 for p in "${packages[@]}"; do
@@ -13,6 +35,7 @@ for p in "${packages[@]}"; do
 done
 if ((${#missing[@]} == 0)); then
   echo "install-deps: all ${#packages[@]} packages present"
+  install_venv
   exit 0
 fi
 
@@ -29,3 +52,4 @@ export DEBIAN_FRONTEND=noninteractive
 "${sudo[@]}" apt-get update -qq
 "${sudo[@]}" apt-get install -y -qq --no-install-recommends "${missing[@]}" >/dev/null
 echo "install-deps: done"
+install_venv
