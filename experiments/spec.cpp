@@ -1,5 +1,6 @@
 #include "experiments/spec.h"
 
+#include <algorithm>
 #include <cctype>
 #include <cmath>
 #include <filesystem>
@@ -416,7 +417,7 @@ ExperimentSpec parse_spec(const std::string& text, const std::string& origin) {
   if (!doc.is_object()) p.fail("(top level)", "expected an object");
   p.check_keys(doc, "",
                {"name", "description", "notes", "scenes", "axes", "exclude", "only", "repetitions",
-                "metrics", "metrics_cache_control", "references", "images"});
+                "metrics", "metrics_cache_control", "references", "images", "baseline"});
   ExperimentSpec spec;
   spec.document = doc;
   spec.sha256 = sha256_hex(text);
@@ -448,6 +449,13 @@ ExperimentSpec parse_spec(const std::string& text, const std::string& origin) {
       p.fail((scenes.is_array() ? Parser::index("scenes", i) : std::string("scenes")) + ".spheres",
              "a generated scene needs a sphere count: give scenes[].spheres or axes.spheres");
 
+  if (doc.contains("baseline")) {
+    // Read by the reports only (speed-ups are against it); checked here so a typo fails early.
+    spec.baseline = p.string(doc["baseline"], "baseline");
+    const auto& vs = spec.axes.variants;
+    if (std::find(vs.begin(), vs.end(), spec.baseline) == vs.end())
+      p.fail("baseline", "'" + spec.baseline + "' is not one of axes.variant");
+  }
   if (doc.contains("exclude")) parse_filters(p, doc["exclude"], "exclude", spec.exclude);
   if (doc.contains("only")) parse_filters(p, doc["only"], "only", spec.only);
   if (doc.contains("repetitions")) parse_repetitions(p, doc["repetitions"], spec.repetitions);

@@ -81,6 +81,8 @@ struct ExperimentSpec {
   std::string metrics_cache_control = "none";
   ReferenceSpec references;
   ImageSpec images;
+  // The variant the reports' speed-ups are against (empty: the paper's baseline there).
+  std::string baseline;
 };
 
 // `origin` names the text in error messages (usually the file path).

@@ -180,12 +180,25 @@ TEST(ExperimentSpec, ErrorsNameTheFileAndTheField) {
        "t.json: images.format: 'jpg' is not one of"},
       {R"({"name": "x", )" + base + R"(, "axes": {"variant": "a"}, "colour": 1})",
        "t.json: colour: unknown field"},
+      {R"({"name": "x", )" + base + R"(, "axes": {"variant": ["a", "b"]}, "baseline": "c"})",
+       "t.json: baseline: 'c' is not one of axes.variant"},
+      {R"({"name": "x", )" + base + R"(, "axes": {"variant": "a"}, "baseline": 3})",
+       "t.json: baseline: "},
   };
   for (const Case& c : cases) {
     std::string message = error_of(c.text);
     EXPECT_EQ(message.rfind(c.expected, 0), 0u)
         << "spec: " << c.text << "\nexpected: " << c.expected << "\ngot: " << message;
   }
+}
+
+TEST(ExperimentSpec, BaselineNamesOneOfTheVariants) {
+  ExperimentSpec spec = parse_spec(
+      R"({"name": "x", "scenes": [{"file": "a.json"}], "axes": {"variant": ["a", "b"]},
+          "baseline": "b"})",
+      "t.json");
+  EXPECT_EQ(spec.baseline, "b");
+  EXPECT_EQ(spec.document.value("baseline", ""), "b");  // the reports read it from the header
 }
 
 TEST(ExperimentSpec, ShippedSpecsParse) {
