@@ -5,7 +5,8 @@
 - time against max depth and against samples per pixel;
 - speed against error: time on x, RMSE (or relative MSE) against the converged image on y, one
   line per variant, the Pareto front (no other point is both faster and more accurate) marked;
-- metric bars: one panel per metric, one bar per variant.
+- metric bars: one panel per metric, one bar per variant (points with GPU metrics; CPU counters
+  alone are left to Table 1).
 
 Every chart is also described in the manifest `draw_charts` returns (and report.py writes as
 charts/charts.json): its title, axes, and the series with their data, so tests and other tools
@@ -228,7 +229,10 @@ def speed_error_chart(results: Results, group: list[Record], opts: tables.Option
 def metric_chart(results: Results, group: list[Record], outdir: str,
                  name: str) -> dict[str, Any] | None:
     recs = [r for r in group if r.ok and r.metrics()]
-    if not recs:
+    # The paper's metrics are GPU counters; a point with CPU counters only has them in its
+    # Table 1, and a chart of them would say the same again.
+    if not any(isinstance((r.raw.get("metrics") or {}).get("values"), dict) and
+               (r.raw.get("metrics") or {}).get("values") for r in recs):
         return None
     names: dict[str, str] = {}
     for r in recs:
@@ -266,13 +270,11 @@ def metric_chart(results: Results, group: list[Record], outdir: str,
     fig.suptitle(title + "\n" + tables.describe_point(group[0].params), fontsize=9)
     fig.tight_layout()
     files = _save(fig, outdir, name)
-    gpu = any(isinstance((r.raw.get("metrics") or {}).get("values"), dict) and
-              (r.raw.get("metrics") or {}).get("values") for r in recs)
     return {"name": name, "kind": "metrics", "title": title, "xlabel": "variant",
             "ylabel": "metric value (unit per panel)", "series": series, "files": files,
             "point": tables.describe_point(group[0].params), "records": [r.id for r in group],
             "params": {k: v for k, v in group[0].params.items() if k != "variant"},
-            "gpu_metrics": gpu}
+            "gpu_metrics": True}
 
 
 def draw_charts(results: Results, outdir: str, opts: tables.Options | None = None,
