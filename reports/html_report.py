@@ -323,7 +323,7 @@ def _summary_section(results: Results, summaries: list[tables.Table],
         out.append(f"<h2>{_e(_summary_title(t))}</h2>")
         out.append(f'<p class="verdict">{verdict(t, baseline, choice)}</p>')
         out.append('<div class="summary-row"><div class="summary-table">')
-        out.append(tables.to_html(t, css_class="summary"))
+        out.append(tables.to_html(t, css_class="summary", element_id=f"table-{t.key}"))
         out.append('</div><div class="key-charts">')
         for c in key_charts(t, charts):
             if c["name"] in shown:

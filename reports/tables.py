@@ -753,9 +753,9 @@ def column_groups(columns: list[Column]) -> list[tuple[int, int, str | None]]:
 
 
 def to_html(table: Table, skip_notes: set[str] | frozenset = frozenset(),
-            css_class: str = "results") -> str:
+            css_class: str = "results", element_id: str | None = None) -> str:
     e = html.escape
-    out = [f'<table class="{e(css_class)}" id="{e(table.key)}">',
+    out = [f'<table class="{e(css_class)}" id="{e(element_id or table.key)}">',
            f"<caption><b>{e(table.title)}.</b> {e(table.caption)}</caption>", "<thead>"]
     grouped = any(c.group for c in table.columns)
     if grouped:
