@@ -6,6 +6,8 @@ with `RAYLAB_UPDATE_GOLDEN=1 /usr/bin/python3 -m pytest tests/python/test_report
 review the diff.
 """
 
+import csv
+import io
 import json
 import os
 import shutil
@@ -234,18 +236,98 @@ def test_sweep_tables_and_failed_record():
     kinds = [t.kind for t in tl]
     assert {"sweep-spheres", "sweep-depth", "sweep-spp", "failed"} <= set(kinds)
     spheres = next(t for t in tl if t.kind == "sweep-spheres")
-    assert [c.header for c in spheres.columns][:6] == [
-        "Spheres", "Variant", "Median time", "Min \u2013 max", "Rays per second",
-        "Relative time (vs cpu-omp)"]
-    assert [r[0] for r in spheres.rows][:4] == ["100"] * 4
-    failed_row = next(r for r in spheres.rows if r[1] == "cuda-shared" and r[0] == "10,000")
-    assert failed_row[2] == "failed"
+    variants = ["cpu-omp", "cuda-fixed", "cuda-iterative", "cuda-shared", "reference"]
+    # Rows: the axis values; columns: the variants, for time, rays per second and error.
+    assert [r[0] for r in spheres.rows] == ["100", "1,000", "10,000"]
+    assert [c.header for c in spheres.columns] == ["Spheres"] + variants * 3
+    assert [c.group for c in spheres.columns[1:]] == \
+        ["Median time"] * 5 + ["Rays per second"] * 5 + ["RMSE vs converged"] * 5
+    row = spheres.rows[2]  # 10,000 spheres: cuda-shared failed
+    assert row[1 + variants.index("cuda-shared")] == "failed"
+    assert row[1 + variants.index("cuda-fixed")] == "90.0 ms"
+    assert row[6 + variants.index("cpu-omp")] == "444 k rays/s"
     assert any("shared memory" in n for n in spheres.notes)
     spp = next(t for t in tl if t.kind == "sweep-spp")
-    assert "RMSE vs converged" in [c.header for c in spp.columns]
-    assert all("rays/s" in r[4] for r in spp.rows)
+    assert all("rays/s" in c or c == "\u2013" for r in spp.rows for c in r[6:11])
+    assert spp.rows[0][0] == "1"
     failed = next(t for t in tl if t.kind == "failed")
     assert len(failed.rows) == 1 and failed.rows[0][0] == "cuda-shared"
+
+
+def test_sweep_table_csv_has_one_row_per_axis_value_and_raw_numbers():
+    res = load("sweeps.json")
+    t = next(t for t in tables.build_tables(res) if t.kind == "sweep-spheres")
+    rows = list(csv.DictReader(io.StringIO(tables.to_csv(t))))
+    assert [r["spheres"] for r in rows] == ["100", "1000", "10000"]
+    assert float(rows[1]["cuda-fixed.median_ms"]) == pytest.approx(9.0)
+    assert float(rows[1]["cuda-fixed.rays_per_second"]) == pytest.approx(362887000.0, rel=1e-6)
+    assert rows[2]["cuda-shared.status"] == "failed" and rows[2]["cuda-shared.median_ms"] == ""
+    assert float(rows[1]["cuda-iterative.rmse"]) == pytest.approx(0.0257148, rel=1e-5)
+
+
+def test_sweep_table_in_every_format():
+    res = load("sweeps.json")
+    t = next(t for t in tables.build_tables(res) if t.kind == "sweep-spheres")
+    md = tables.to_markdown([t])
+    assert "| Spheres | Median time: cpu-omp |" in md and "| 10,000 |" in md
+    tex = tables.to_latex([t])
+    assert "\\multicolumn{5}{c}{Median time}" in tex and "\\cmidrule(lr){2-6}" in tex
+    assert "\\multicolumn{5}{c}{Rays per second}" in tex
+    page = tables.to_html(t)
+    assert page.count('colspan="5"') == 3 and "<th class=\"group\"" in page
+
+
+def test_a_full_grid_is_one_sweep_table_and_a_star_one_per_axis():
+    grid = raylab_results.load(RUNNER)  # spheres {10, 40} x spp {1, 2}
+    tl = tables.build_tables(grid)
+    sweeps = [t for t in tl if t.kind.startswith("sweep")]
+    assert [t.kind for t in sweeps] == ["sweep-spheres-spp"]
+    assert [r[:2] for r in sweeps[0].rows] == [["10", "1"], ["10", "2"], ["40", "1"],
+                                               ["40", "2"]]
+    star = tables.build_tables(load("sweeps.json"))  # one axis at a time around a centre
+    assert [t.kind for t in star if t.kind.startswith("sweep")] == \
+        ["sweep-spheres", "sweep-depth", "sweep-spp"]
+
+
+def test_summary_table_leads_with_time_noise_speedup_and_error():
+    res = load("sweeps.json")
+    summary = tables.summary_tables(res)
+    assert [t.kind for t in summary] == ["summary"] * 3
+    s = summary[0]  # the sphere sweep
+    assert [c.group for c in s.columns[1:4]] == ["cpu-omp"] * 3
+    assert [c.header for c in s.columns[1:4]] == ["Time", "\u00d7", "RMSE"]
+    row = s.rows[1]  # 1,000 spheres
+    assert row[0] == "1,000"
+    assert row[1].startswith("800 ms \u00b1")  # the baseline: cpu-omp (no paper baseline here)
+    assert row[2] == "1.00\u00d7"
+    fixed = 1 + 3 * 1
+    assert row[fixed + 1] == units.speedup(800 / 9.0) == "88.9\u00d7"
+    d = s.data[1]
+    assert d["fastest"] == "cuda-iterative" and d["cuda-fixed.speedup"] == pytest.approx(800 / 9)
+    best_col = 1 + 3 * 2
+    assert s.cell_classes[(1, best_col)] == "best"
+
+
+def test_baseline_is_the_specs_then_the_papers():
+    res = load("sweeps.json")
+    assert tables.baseline_variant(res, tables.Options()) == "cpu-omp"  # first: no paper one
+    res.header["experiment"]["spec"] = {"baseline": "cuda-fixed"}
+    assert tables.baseline_variant(res, tables.Options()) == "cuda-fixed"
+    assert tables.baseline_variant(res, tables.Options(baseline_variant="reference")) == \
+        "reference"
+    t2 = load("table2.json")
+    t2.records.insert(0, t2.records.pop(2))  # cuda-baseline first: still the paper's cpu-baseline
+    assert tables.baseline_variant(t2, tables.Options()) == "cpu-baseline"
+
+
+def test_notes_shared_by_tables_are_said_once():
+    res = raylab_results.load(RUNNER)
+    tl = tables.build_tables(res)
+    common = tables.shared_notes(tl)
+    assert any("hardware counters unavailable" in n for n in common)
+    md = tables.to_markdown(tl)
+    for n in common:
+        assert md.count(n) == 1
 
 
 def test_latex_escapes():
@@ -356,16 +438,66 @@ def test_bad_pfm_is_an_error(tmp_path):
 
 def test_html_is_self_contained(tmp_path):
     res = load("sweeps.json")
-    tl = tables.build_tables(res)
+    tl = tables.build_tables(res, summaries=True)
     cl = charts.draw_charts(res, str(tmp_path / "charts"))
     path = html_report.write_html(res, tl, cl, str(tmp_path / "report.html"))
     text = open(path, encoding="utf-8").read()
-    assert text.count('<table class="results"') == len(tl)
-    assert text.count('<img class="chart"') == len(cl)
+    others = [t for t in tl if t.kind != "summary"]
+    assert text.count('<table class="summary"') == 3  # one per sweep
+    assert text.count('<table class="results"') == len(others)
+    assert text.count('<img class="chart"') == len(cl)  # every chart once
     assert "NVIDIA H100 80GB HBM3" in text and "7eab528c0ffe" in text and "gpu-node-07" in text
     assert text.count("error heat map") == 3  # cpu-omp, cuda-fixed, cuda-iterative vs reference
     assert "src=\"http" not in text and "href=\"http" not in text and "<script" not in text
     assert "<link" not in text
+    # The summary comes first, the details last; per point tables are folded.
+    assert text.index('id="summary"') < text.index('id="anomalies"') < \
+        text.index('id="gallery"') < text.index('id="details"')
+    assert '<details id="sweep-tables">' in text and '<details id="run">' in text
+
+
+def test_html_summary_says_which_variant_how_fast_how_accurate(tmp_path):
+    res = load("sweeps.json")
+    path = html_report.write_html(res, tables.build_tables(res, summaries=True), [],
+                                  str(tmp_path / "report.html"))
+    text = open(path, encoding="utf-8").read()
+    first = text[text.index('id="summary-1"'):text.index('id="summary-2"')]
+    assert "Fastest: <b>cuda-iterative</b>" in first
+    assert "faster than cpu-omp" in first
+    assert "RMSE vs converged" in first
+
+
+def test_anomalies_list_failed_noisy_and_throttled():
+    res = load("sweeps.json")
+    items = html_report.anomalies(res, tables.Options())
+    kinds = [k for k, _ in items]
+    assert kinds.count("failed") == 1
+    failed = next(t for k, t in items if k == "failed")
+    assert "cuda-shared" in failed and "10,000 spheres" in failed and "shared memory" in failed
+    res.environment["clocks"] = {"start": {"sm_mhz": 1980}, "end": {"sm_mhz": 1500},
+                                 "throttled": True}
+    rec = next(r for r in res.records if r.ok)
+    rec.wall.stddev = rec.wall.median * 0.3
+    items = html_report.anomalies(res, tables.Options(), flip_note="FLIP is missing")
+    kinds = [k for k, _ in items]
+    assert "throttled" in kinds and "noisy" in kinds and "FLIP missing" in kinds
+    noisy = next(t for k, t in items if k == "noisy")
+    assert rec.variant in noisy and "\u00b130%" in noisy
+
+
+def test_anomalies_name_metrics_past_the_budget_of_a_baseline(tmp_path):
+    base = fixture_doc()
+    cur = fixture_doc()
+    rec = next(r for r in cur["records"] if r["params"]["variant"] == "cuda-fixed")
+    rec["metrics"]["values"]["gld_efficiency"]["value"] -= 10
+    bpath, cpath = write_doc(tmp_path, base, "base.json"), write_doc(tmp_path, cur, "cur.json")
+    out = tmp_path / "o"
+    p = run_report([cpath, "-o", str(out), "--format", "md,html", "--no-charts",
+                    "--against", bpath])
+    assert p.returncode == 0, p.stderr
+    md = (out / "tables.md").read_text(encoding="utf-8")
+    assert "**regression**: cuda-fixed" in md and "gld_efficiency" in md
+    assert "regression</span>: cuda-fixed" in (out / "report.html").read_text(encoding="utf-8")
 
 
 def test_html_without_reference_or_image_says_so(tmp_path):
@@ -380,7 +512,7 @@ def test_html_without_reference_or_image_says_so(tmp_path):
     out = html_report.write_html(res, tables.build_tables(res), [], str(tmp_path / "r.html"))
     text = open(out, encoding="utf-8").read()
     assert "cannot read images/missing.pfm" in text
-    assert "no reference image at this point" in text
+    assert "no reference image kept" in text
 
 
 # ---------------------------------------------------------------------------------------------
@@ -393,12 +525,12 @@ def run_report(args, **kw):
 
 def test_report_py_writes_everything(tmp_path):
     out = tmp_path / "out"
-    p = run_report([os.path.join(DATA, "table2.json"), "-o", str(out)])
+    p = run_report([os.path.join(DATA, "table2.json"), "-o", str(out), "--against", "none"])
     assert p.returncode == 0, p.stderr
-    for f in ("tables.md", "tables.tex", "report.html", "charts/charts.json",
+    for f in ("tables.md", "tables.tex", "report.html", "charts/charts.json", "csv/summary.csv",
               "csv/table2.csv", "csv/table1.csv", "charts/metrics.png", "charts/metrics.svg"):
         assert (out / f).is_file(), f
-    check_golden("table2.md", (out / "tables.md").read_text(encoding="utf-8"))
+    check_golden("table2-report.md", (out / "tables.md").read_text(encoding="utf-8"))
 
 
 def test_report_py_default_output_dir(tmp_path):
@@ -413,7 +545,8 @@ def test_report_py_per_point_adds_the_table2_of_swept_points(tmp_path):
     sweeps = os.path.join(DATA, "sweeps.json")
     for extra, expected in (([], 0), (["--per-point"], 8)):
         out = tmp_path / ("per-point" if extra else "default")
-        p = run_report([sweeps, "-o", str(out), "--format", "md", "--no-charts"] + extra)
+        p = run_report([sweeps, "-o", str(out), "--format", "md", "--no-charts",
+                        "--against", "none"] + extra)
         assert p.returncode == 0, p.stderr
         text = (out / "tables.md").read_text(encoding="utf-8")
         assert text.count("## Table 2:") == expected
@@ -454,10 +587,10 @@ def test_raylab_report_help():
 def test_raylab_report_runs_the_script(tmp_path):
     out = tmp_path / "o"
     p = subprocess.run([RAYLAB_BIN, "report", os.path.join(DATA, "table2.json"), "-o", str(out),
-                        "--format", "md,csv", "--no-charts"], capture_output=True, text=True,
-                       timeout=300)
+                        "--format", "md,csv", "--no-charts", "--against", "none"],
+                       capture_output=True, text=True, timeout=300)
     assert p.returncode == 0, p.stderr
-    check_golden("table2.md", (out / "tables.md").read_text(encoding="utf-8"))
+    check_golden("table2-report.md", (out / "tables.md").read_text(encoding="utf-8"))
     assert (out / "csv" / "table2.csv").is_file()
 
 
@@ -502,17 +635,20 @@ def test_runner_output_reads_and_reports(tmp_path):
     assert all(r.kernel is None for r in res.records)  # "kernel_ms": [] on the CPU
     kinds = {t.kind for t in tables.build_tables(res)}
     # Every point is covered by a sweep table, so no Table 2 unless asked for per point.
-    assert {"table1", "sweep-spheres", "sweep-spp"} <= kinds and "table2" not in kinds
+    assert {"table1", "sweep-spheres-spp"} <= kinds and "table2" not in kinds
     per_point = tables.build_tables(res, tables.Options(per_point=True))
     assert sum(t.kind == "table2" for t in per_point) == 4
     t1 = next(t for t in tables.build_tables(res) if t.kind == "table1")
     assert "cpu_time_ms" in [r[0] for r in t1.rows]
-    p = run_report([RUNNER, "-o", str(tmp_path / "o"), "--format", "html,md"])
+    runner = tmp_path / "runner"
+    shutil.copytree(os.path.dirname(RUNNER), runner)  # the FLIP sidecar goes beside it
+    p = run_report([str(runner / "runner-cpu.json"), "-o", str(tmp_path / "o"), "--format",
+                    "html,md"])
     assert p.returncode == 0, p.stderr
     text = (tmp_path / "o" / "report.html").read_text(encoding="utf-8")
-    # The records carry no reference variant: the heat maps use the runner's reference cache.
+    # The records carry no reference variant: the maps use the runner's converged reference.
     assert text.count("error heat map") == 8
-    assert "same seed, run&#x27;s cache" in text
+    assert "reference, 8 spp, converged" in text
 
 
 def test_jsonl_errors_name_the_line(tmp_path):
