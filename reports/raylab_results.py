@@ -319,8 +319,8 @@ def flip_sidecar_path(path: str) -> str:
 def merge_flip(res: Results) -> int:
     """Merges RESULTS.flip.json (flip_errors.py; docs/results-schema.md) into the records:
     each error object its sidecar entry has gets `flip_mean`. An entry counts only for the
-    record whose `image` it names, and only while that file (when present) has the size it had
-    when FLIP was computed. Returns the number of values merged; a missing or unreadable sidecar
+    record whose `image` it names, and only while that file (when present) has the size and
+    modification time it had when FLIP was computed. Returns the number of values merged; a missing or unreadable sidecar
     merges none (FLIP is an addition: the rest of the file reads as before)."""
     side = flip_sidecar_path(res.path)
     if not os.path.isfile(side):
@@ -344,9 +344,10 @@ def merge_flip(res: Results) -> int:
             continue
         image = res.resolve(rec.raw["image"]) if rec.raw.get("image") else None
         stamp = entry.get("image_stamp")
-        if image and os.path.isfile(image) and isinstance(stamp, list) and stamp and \
-                os.path.getsize(image) != stamp[0]:
-            continue  # the image was rewritten since: this value is not its FLIP
+        if image and os.path.isfile(image) and isinstance(stamp, list) and len(stamp) == 2:
+            st = os.stat(image)
+            if [st.st_size, st.st_mtime_ns] != stamp:
+                continue  # the image was rewritten since (a --force run): not its FLIP
         for fld in ERROR_FIELDS:
             e, err = entry.get(fld), rec.raw.get(fld)
             if isinstance(e, dict) and isinstance(err, dict) and _is_number(e.get("flip_mean")):
