@@ -3,8 +3,9 @@
 # lacks (NVIDIA's flip-evaluator, for FLIP in the reports) into the project's virtual
 # environment .venv/ (git-ignored, made with --system-site-packages so Debian's numpy and
 # matplotlib stay the ones used). Skips what is already there; works as root or through sudo.
-# Idempotent: a second run installs nothing. Without network to PyPI the venv step warns and
-# the reports still work (they say that FLIP is missing).
+# Idempotent: a second run installs nothing. Without network (the device machine) the wheel
+# comes from .device-debs/wheels/ (scripts/fetch-device-debs.sh) when there; failing that, the
+# venv step warns and the reports still work (they say that FLIP is missing).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -23,8 +24,11 @@ install_venv() {
   fi
   echo "install-deps: installing flip-evaluator $FLIP_EVALUATOR_VERSION into .venv"
   if ! { [ -x "$py" ] || /usr/bin/python3 -m venv --system-site-packages .venv; } ||
-     ! "$py" -m pip install -q --disable-pip-version-check \
-         "flip-evaluator==$FLIP_EVALUATOR_VERSION"; then
+     ! { { [ -d .device-debs/wheels ] &&
+           "$py" -m pip install -q --disable-pip-version-check --no-index \
+             --find-links .device-debs/wheels "flip-evaluator==$FLIP_EVALUATOR_VERSION"; } ||
+         "$py" -m pip install -q --disable-pip-version-check \
+           "flip-evaluator==$FLIP_EVALUATOR_VERSION"; }; then
     echo "install-deps: warning: could not install flip-evaluator in .venv; reports will say FLIP is missing" >&2
   fi
 }
