@@ -381,9 +381,14 @@ def anomalies(results: Results, opts: tables.Options, flip_note: str | None = No
         if not r.ok:
             continue
         t = r.time(opts.time)
-        n = tables.rel_noise(t)
-        if n > target:
-            why = str((r.raw.get("timing") or {}).get("stop_reason") or "")
+        timing = r.raw.get("timing") or {}
+        stats = timing.get("kernel_ms_stats" if t is r.kernel else "wall_ms_stats") or {}
+        # The runner's own measure (stddev / mean) and its verdict: a point that reached its
+        # target is not noisy, whatever the rounding says.
+        n = stats.get("rel_noise") if isinstance(stats.get("rel_noise"), (int, float)) else \
+            (t.stddev / t.mean if t.mean else 0.0)
+        if n > target and timing.get("stop_reason") != "target noise reached":
+            why = str(timing.get("stop_reason") or "")
             why = re.sub(r"\s*\(noise .*\)$", "", why)
             noisy.setdefault(r.variant, []).append(
                 f"{_point_label(r, keys)} \u00b1{units.sig(n * 100, 2)}%"

@@ -477,12 +477,16 @@ def test_anomalies_list_failed_noisy_and_throttled():
     res.environment["clocks"] = {"start": {"sm_mhz": 1980}, "end": {"sm_mhz": 1500},
                                  "throttled": True}
     rec = next(r for r in res.records if r.ok)
-    rec.wall.stddev = rec.wall.median * 0.3
+    rec.raw["timing"]["wall_ms_stats"]["rel_noise"] = 0.3  # what the runner measured
+    rec.raw["timing"]["stop_reason"] = "max runs reached"
+    also = next(r for r in res.records if r.ok and r is not rec)
+    also.raw["timing"]["wall_ms_stats"]["rel_noise"] = 0.3  # but it reached the target: fine
     items = html_report.anomalies(res, tables.Options(), flip_note="FLIP is missing")
     kinds = [k for k, _ in items]
     assert "throttled" in kinds and "noisy" in kinds and "FLIP missing" in kinds
     noisy = next(t for k, t in items if k == "noisy")
-    assert rec.variant in noisy and "\u00b130%" in noisy
+    assert rec.variant in noisy and "\u00b130% (max runs reached)" in noisy
+    assert noisy.count("\u00b130%") == 1
 
 
 def test_anomalies_name_metrics_past_the_budget_of_a_baseline(tmp_path):
