@@ -560,7 +560,7 @@ def summary_table(results: Results, group: list[Record], axes: list[str], opts: 
         data.append(d)
     what = (f"against {', '.join(AXIS_CAPTION.get(a, a) for a in axes)}" if axes
             else "at each point")
-    caption = (f"Summary {what} ({_axes_caption(group, axes) if axes else describe_point(group[0].params, ['variant'] + label_keys)}): "
+    caption = (f"Time, speed-up and error {what} ({_axes_caption(group, axes) if axes else describe_point(group[0].params, ['variant'] + label_keys)}): "
                f"{time_description(opts)} \u00b1 standard deviation over median; \u00d7: "
                f"speed-up, {base_name}'s time / the variant's at the same point"
                + (f"; {error_label(choice)}" + (" (mean HDR-FLIP)" if choice[1] == "flip_mean"
