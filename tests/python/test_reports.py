@@ -454,6 +454,8 @@ def test_html_is_self_contained(tmp_path):
     assert text.index('id="summary"') < text.index('id="anomalies"') < \
         text.index('id="gallery"') < text.index('id="details"')
     assert '<details id="sweep-tables">' in text and '<details id="run">' in text
+    from test_source_report import parse_html  # balanced tags, unique ids
+    parse_html(path)
 
 
 def test_html_summary_says_which_variant_how_fast_how_accurate(tmp_path):
