@@ -436,11 +436,11 @@ def test_bad_pfm_is_an_error(tmp_path):
         html_report.read_pfm(str(p))
 
 
-def test_html_is_self_contained(tmp_path):
+def test_html_is_self_contained(tmp_path, sweep_charts):
     res = load("sweeps.json")
     tl = tables.build_tables(res, summaries=True)
-    cl = charts.draw_charts(res, str(tmp_path / "charts"))
-    path = html_report.write_html(res, tl, cl, str(tmp_path / "report.html"))
+    cl, chart_dir = sweep_charts  # drawn once for the module
+    path = html_report.write_html(res, tl, cl, str(chart_dir / "report.html"))
     text = open(path, encoding="utf-8").read()
     others = [t for t in tl if t.kind != "summary"]
     assert text.count('<table class="summary"') == 3  # one per sweep
