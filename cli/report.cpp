@@ -1,4 +1,5 @@
-// raylab report: the paper's tables, charts and a self-contained HTML report from a results
+// raylab report: a summary that leads with the findings, one table per sweep, the paper's
+// tables, charts, FLIP and a self-contained HTML report with an image gallery from a results
 // file. The work is done by reports/report.py (matplotlib draws the charts); this command
 // parses the arguments, so --help and usage errors look like every other raylab command, and
 // runs the script with them as argv entries (no shell in between).
@@ -19,8 +20,8 @@ namespace {
 
 struct ReportOptions {
   std::string results, output_dir, formats = "md,csv,latex,html", baseline_variant;
-  std::string stat = "median", time = "wall", error_metric = "rmse";
-  bool no_charts = false, per_point = false;
+  std::string stat = "median", time = "wall", error_metric = "auto", against = "auto", budget;
+  bool no_charts = false, per_point = false, no_flip = false;
 };
 
 void check_formats(const std::string& list) {
@@ -51,7 +52,8 @@ const CommandRegistrar kReport{
                       "Comma-separated outputs: md, csv, latex, html (charts are always drawn)")
           ->capture_default_str();
       cmd->add_option("--baseline-variant", opts->baseline_variant,
-                      "Relative times against this variant (default: the first in the file)");
+                      "Speed-ups and relative times against this variant (default: the spec's "
+                      "\"baseline\", else cpu-baseline, else cuda-baseline, else the first)");
       cmd->add_option("--stat", opts->stat, "Central value of the timed runs")
           ->check(CLI::IsMember({"median", "mean"}))
           ->capture_default_str();
@@ -59,17 +61,28 @@ const CommandRegistrar kReport{
           ->check(CLI::IsMember({"wall", "kernel"}))
           ->capture_default_str();
       cmd->add_option("--error-metric", opts->error_metric,
-                      "Error axis of the speed-vs-error chart")
-          ->check(CLI::IsMember({"rmse", "relative_mse"}))
+                      "The error the summary and the speed-vs-error chart show (auto: mean FLIP "
+                      "where computed, else RMSE)")
+          ->check(CLI::IsMember({"auto", "flip", "rmse", "relative_mse"}))
           ->capture_default_str();
+      cmd->add_option("--against", opts->against,
+                      "Baseline results file whose regression budget the anomalies check; auto: "
+                      "the one in reports/baselines/ of the same experiment and hardware; none")
+          ->capture_default_str();
+      cmd->add_option("--budget", opts->budget, "Budget file for --against (as raylab compare's)");
+      cmd->add_flag("--no-flip", opts->no_flip,
+                    "Do not compute FLIP (values already in RESULTS.flip.json are shown)");
       cmd->add_flag("--no-charts", opts->no_charts, "Skip the charts");
       cmd->add_flag("--per-point", opts->per_point,
                     "A Table 2 for every point, also those a sweep table covers");
       cmd->callback([opts] {
         check_formats(opts->formats);
-        std::vector<std::string> args = {"--format",       opts->formats,     "--stat",
-                                         opts->stat,       "--time",          opts->time,
-                                         "--error-metric", opts->error_metric};
+        std::vector<std::string> args = {"--format",       opts->formats,      "--stat",
+                                         opts->stat,       "--time",           opts->time,
+                                         "--error-metric", opts->error_metric, "--against",
+                                         opts->against};
+        if (!opts->budget.empty()) args.insert(args.end(), {"--budget", opts->budget});
+        if (opts->no_flip) args.push_back("--no-flip");
         if (!opts->output_dir.empty()) args.insert(args.end(), {"--output-dir", opts->output_dir});
         if (!opts->baseline_variant.empty())
           args.insert(args.end(), {"--baseline-variant", opts->baseline_variant});

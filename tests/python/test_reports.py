@@ -585,7 +585,8 @@ needs_bin = pytest.mark.skipif(not RAYLAB_BIN, reason="RAYLAB_BIN is not set (pa
 def test_raylab_report_help():
     p = subprocess.run([RAYLAB_BIN, "report", "--help"], capture_output=True, text=True)
     assert p.returncode == 0
-    for opt in ("--format", "--output-dir", "--baseline-variant", "results"):
+    for opt in ("--format", "--output-dir", "--baseline-variant", "--against", "--no-flip",
+                "--error-metric", "results"):
         assert opt in p.stdout
 
 
