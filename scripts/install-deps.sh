@@ -12,9 +12,11 @@ cd "$(dirname "$0")/.."
 # Pinned: the records' flip_mean values are this version's (docs/results-schema.md).
 FLIP_EVALUATOR_VERSION=1.7
 
+# ccache: raylab bench builds every commit it measures in a worktree of its own, and the tests
+# build several (tests/python/test_bench.py); ccache makes all but the first cheap.
 packages=(cmake ninja-build g++ git pkg-config libcli11-dev nlohmann-json3-dev libgtest-dev
   libtinyobjloader-dev libstb-dev libpng-dev libembree-dev python3 python3-matplotlib
-  python3-numpy python3-pil python3-pytest python3-venv chromium)
+  python3-numpy python3-pil python3-pytest python3-venv chromium ccache)
 
 install_venv() {
   local py=.venv/bin/python3
