@@ -16,7 +16,8 @@ FLIP_EVALUATOR_VERSION=1.7
 # build several (tests/python/test_bench.py); ccache makes all but the first cheap.
 packages=(cmake ninja-build g++ git pkg-config libcli11-dev nlohmann-json3-dev libgtest-dev
   libtinyobjloader-dev libstb-dev libpng-dev libembree-dev python3 python3-matplotlib
-  python3-numpy python3-pil python3-pytest python3-venv chromium ccache)
+  python3-numpy python3-pil python3-pytest python3-venv chromium ccache
+  slurm-wlm slurm-client munge)  # a real one-node Slurm for the Slurm tests (scripts/slurm-local.sh)
 
 install_venv() {
   local py=.venv/bin/python3
