@@ -14,8 +14,10 @@ if [ -d .device-debs ]; then
   # shellcheck source=scripts/use-device-debs.sh
   source scripts/use-device-debs.sh
 fi
-scripts/build.sh default
-bin=build/default/raylab
+# RAYLAB_DEMO_PRESET: another build preset (the device session's `gpu`, whose build it reuses).
+preset=${RAYLAB_DEMO_PRESET:-default}
+scripts/build.sh "$preset"
+bin=build/$preset/raylab
 "$bin" info
 spec=experiments/specs/quick.json
 if "$bin" info --json | /usr/bin/python3 -c 'import json,sys; sys.exit(0 if json.load(sys.stdin)["gpus"]["devices"] else 1)'; then

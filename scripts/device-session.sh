@@ -34,6 +34,8 @@
 #                    tools' set-up)
 #   probe-capacity   scripts/probes/probe-l2-capacity.sh (how much of the L2 each tool's process
 #                    can use)
+#   demo             scripts/demo.sh on the gpu preset's build (quick-gpu.json and its report): the
+#                    report's Markdown, its HTML size and the first screen's summary come back
 #   bench-table2     raylab bench of paper-table2's CUDA rows at two commits, before and after
 #                    the pinned framebuffer download (BENCH_BEFORE, BENCH_AFTER); docs/bench.md
 #   bisect-iterative raylab bench --bisect of cuda-iterative's kernel time from the first H100
@@ -110,6 +112,10 @@ run_step() {  # name, directory for its logs
     probe-in-ncu) ensure_built "$dir" && OUT=$dir scripts/probes/probe-in-ncu.sh "$bin" ;;
     probe-restack) ensure_built "$dir" && OUT=$dir scripts/probes/probe-restack.sh "$bin" ;;
     probe-capacity) ensure_built "$dir" && OUT=$dir scripts/probes/probe-l2-capacity.sh "$bin" ;;
+    demo) ensure_raylab "$dir" || return 1
+      RAYLAB_DEMO_PRESET=gpu scripts/demo.sh || return 1
+      cp out/quick-gpu.json "$dir"/ && cp out/report/*.md "$dir"/ &&
+        cp out/report/report.html "$dir"/ ;;
     bench-table2) ensure_raylab "$dir" && bench_repo 0a9792b || return 1
       "$bin" bench experiments/specs/paper-table2.json --only 'variant=cuda-*' \
         --ref "${BENCH_BEFORE:-c796f8b}" --ref "${BENCH_AFTER:-0a9792b}" --preset gpu \
