@@ -1,5 +1,6 @@
 #include "experiments/spec.h"
 
+#include <algorithm>
 #include <cctype>
 #include <cmath>
 #include <filesystem>
@@ -11,6 +12,7 @@
 #include "experiments/sha256.h"
 #include "profiling/metric_catalog.h"
 #include "profiling/metrics_collector.h"
+#include "renderers/registry.h"
 
 namespace raylab {
 namespace {
@@ -416,7 +418,7 @@ ExperimentSpec parse_spec(const std::string& text, const std::string& origin) {
   if (!doc.is_object()) p.fail("(top level)", "expected an object");
   p.check_keys(doc, "",
                {"name", "description", "notes", "scenes", "axes", "exclude", "only", "repetitions",
-                "metrics", "metrics_cache_control", "references", "images"});
+                "metrics", "metrics_cache_control", "references", "images", "baseline"});
   ExperimentSpec spec;
   spec.document = doc;
   spec.sha256 = sha256_hex(text);
@@ -448,6 +450,13 @@ ExperimentSpec parse_spec(const std::string& text, const std::string& origin) {
       p.fail((scenes.is_array() ? Parser::index("scenes", i) : std::string("scenes")) + ".spheres",
              "a generated scene needs a sphere count: give scenes[].spheres or axes.spheres");
 
+  if (doc.contains("baseline")) {
+    // Read by the reports only (speed-ups are against it); checked here so a typo fails early.
+    spec.baseline = p.string(doc["baseline"], "baseline");
+    const auto& vs = spec.axes.variants;
+    if (std::find(vs.begin(), vs.end(), spec.baseline) == vs.end())
+      p.fail("baseline", "'" + spec.baseline + "' is not one of axes.variant");
+  }
   if (doc.contains("exclude")) parse_filters(p, doc["exclude"], "exclude", spec.exclude);
   if (doc.contains("only")) parse_filters(p, doc["only"], "only", spec.only);
   if (doc.contains("repetitions")) parse_repetitions(p, doc["repetitions"], spec.repetitions);
@@ -463,6 +472,31 @@ ExperimentSpec parse_spec(const std::string& text, const std::string& origin) {
   if (doc.contains("references")) parse_references(p, doc["references"], spec.references);
   if (doc.contains("images")) parse_images(p, doc["images"], spec.images);
   return spec;
+}
+
+void check_variant_names(const ExperimentSpec& spec) {
+  Parser p(spec.path.empty() ? "spec" : spec.path);
+  auto check = [&](const std::string& name, const std::string& field) {
+    if (find_known_variant(name)) return;
+    std::string message = "unknown variant '" + name + "'";
+    std::vector<std::string> near = similar_variant_names(name);
+    if (!near.empty()) {
+      std::string list;
+      for (const std::string& n : near) list += (list.empty() ? "" : " or ") + n;
+      message += " (did you mean " + list + "?)";
+    }
+    std::string known;
+    for (const KnownVariant& v : known_variants())
+      known += (known.empty() ? "" : ", ") + std::string(v.name);
+    p.fail(field, message + "; known variants: " + known);
+  };
+  const json& written = spec.document.value(json::json_pointer("/axes/variant"), json());
+  for (size_t i = 0; i < spec.axes.variants.size(); ++i)
+    check(spec.axes.variants[i],
+          written.is_array() ? Parser::index("axes.variant", i) : std::string("axes.variant"));
+  check(spec.references.variant, "references.variant");
+  if (!spec.references.converged_variant.empty())
+    check(spec.references.converged_variant, "references.converged.variant");
 }
 
 ExperimentSpec load_spec_file(const std::string& path) {
