@@ -12,7 +12,8 @@ add_library(raylab_fuzz_loaders STATIC
   ${PROJECT_SOURCE_DIR}/renderers/scene/scene.cpp
   ${PROJECT_SOURCE_DIR}/renderers/scene/validate.cpp
   ${PROJECT_SOURCE_DIR}/renderers/scene/obj_mesh.cpp
-  ${PROJECT_SOURCE_DIR}/experiments/results_writer.cpp)
+  ${PROJECT_SOURCE_DIR}/experiments/results_writer.cpp
+  no_slurm.cpp)
 target_include_directories(raylab_fuzz_loaders PUBLIC ${PROJECT_SOURCE_DIR})
 target_compile_options(raylab_fuzz_loaders PUBLIC ${RAYLAB_FUZZ_SANITIZERS}
                                            PRIVATE -fsanitize=fuzzer-no-link)
