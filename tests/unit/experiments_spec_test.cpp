@@ -202,8 +202,9 @@ TEST(ExperimentSpec, BaselineNamesOneOfTheVariants) {
 }
 
 TEST(ExperimentSpec, ShippedSpecsParse) {
-  for (const char* name : {"paper-table2", "paper-table1", "sweep-spheres", "sweep-depth",
-                           "sweep-spp", "quick", "quick-gpu"}) {
+  for (const char* name :
+       {"paper-table2", "paper-table1", "sweep-spheres", "sweep-depth", "sweep-spp", "quick",
+        "quick-gpu", "sweep-spp-paper", "spawn-cost-cpu", "spawn-cost-gpu"}) {
     std::string path = std::string(RAYLAB_SOURCE_DIR) + "/experiments/specs/" + name + ".json";
     ExperimentSpec spec;
     ASSERT_NO_THROW(spec = load_spec_file(path)) << path;
