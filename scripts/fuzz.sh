@@ -15,7 +15,8 @@ dir=build/fuzz
 start=$(date +%s)
 mkdir -p "$dir"
 cmake --preset fuzz >"$dir/configure.log" 2>&1 || { cat "$dir/configure.log"; exit 1; }
-cmake --build --preset fuzz -j "$(nproc)" | tail -1
+cmake --build --preset fuzz -j "$(nproc)" >"$dir/build.log" 2>&1 || { tail -40 "$dir/build.log"; exit 1; }
+tail -1 "$dir/build.log"
 
 seed() {  # target, files...
   local target=$1 f
