@@ -42,7 +42,7 @@ const std::vector<KnownVariant>& known_variants() {
       {"cpu-embree", Device::Cpu},        {"cuda-baseline", Device::Cuda},
       {"cuda-fixed", Device::Cuda},       {"cuda-iterative", Device::Cuda},
       {"cuda-shared", Device::Cuda},      {"cuda-bvh", Device::Cuda},
-      {"cuda-bvh-general", Device::Cuda},
+      {"cuda-bvh-general", Device::Cuda}, {"cuda-reference", Device::Cuda},
   };
   return list;
 }
