@@ -142,8 +142,8 @@ ResultsFile parse_results_document(const std::string& text, const std::string& p
     const json& records = doc["records"];
     for (size_t i = 0; i < records.size(); ++i)
       if (!is_record(records[i]))
-        throw std::runtime_error(path + ": record " + std::to_string(i + 1) +
-                                 " is not an object with a string \"id\"");
+        throw std::runtime_error(path + ": records[" + std::to_string(i) +
+                                 "]: not a record (an object with a string id)");
     file.records = dedupe(records.get<std::vector<json>>());
   }
   doc.erase("records");
