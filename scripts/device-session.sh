@@ -52,7 +52,10 @@ mkdir -p "$out"
 . scripts/use-device-debs.sh >/dev/null
 
 ensure_built() {
-  [ -x "$bin" ] && cmake --build --preset gpu -j "$(nproc)" >/dev/null 2>&1 && return 0
+  # A tree configured without the tests (source-smoke, ensure_raylab) is configured again with
+  # them: the steps that call this run ctest.
+  [ -x "$bin" ] && grep -q '^BUILD_TESTING:BOOL=ON' build/gpu/CMakeCache.txt 2>/dev/null &&
+    cmake --build --preset gpu -j "$(nproc)" >/dev/null 2>&1 && return 0
   { cmake --preset gpu -DBUILD_TESTING=ON && cmake --build --preset gpu -j "$(nproc)"; } \
     >"$1/build.log" 2>&1
 }
@@ -83,7 +86,7 @@ run_step() {  # name, directory for its logs
     bvh-experiments) ensure_built "$dir" && OUT=$dir RUNS=${RUNS:-3} scripts/bvh-experiments.sh "$bin" ;;
     source-tests) ensure_built "$dir" && cd build/gpu &&
       ctest -L gpu -R "SourceProfile" --output-on-failure ;;
-    source-profiles) ensure_built "$dir" || return 1
+    source-profiles) ensure_raylab "$dir" || return 1
       local paper=(--scene scenes/paper-benchmark.json --width 1280 --height 720 --spp 5 --depth 5)
       local v rc=0
       "$bin" profile --source --calibration --json "$dir/source-calibration.json" || rc=1
@@ -103,7 +106,7 @@ run_step() {  # name, directory for its logs
       "$bin" profile --source --calibration --json "$dir/source-calibration.json"
       "$bin" profile --source --scene scenes/paper-benchmark.json --width 640 --height 360 \
         --spp 1 --depth 5 --variant cuda-fixed --json "$dir/source-cuda-fixed.json" ;;
-    validate-source) ensure_built "$dir" && OUT=$dir scripts/validate-source.sh "$bin" ;;
+    validate-source) ensure_raylab "$dir" && OUT=$dir scripts/validate-source.sh "$bin" ;;
     probe-shared) ensure_built "$dir" && OUT=$dir scripts/probes/probe-shared-metric.sh "$bin" ;;
     probe-l2) ensure_built "$dir" && OUT=$dir scripts/probes/probe-l2-clients.sh "$bin" ;;
     probe-layout) ensure_built "$dir" && OUT=$dir scripts/probes/probe-l2-layout.sh "$bin" ;;
