@@ -22,6 +22,7 @@
 #include "profiling/metric_catalog.h"
 #include "profiling/metrics_collector.h"
 #include "profiling/nvtx.h"
+#include "profiling/roofline.h"
 #include "renderers/registry.h"
 #include "renderers/scene/scene_json.h"
 
@@ -32,7 +33,7 @@ struct ProfileOptions {
   std::string scene_file;
   std::string variant;
   RenderSettings settings;
-  std::string metrics = "paper";
+  std::string metrics = "paper,roofline";
   std::string cache_control = "none";
   std::string json_file;
   bool list_metrics = false;
@@ -220,6 +221,7 @@ void run_gpu(const ProfileOptions& o, const GpuWork& work, nlohmann::json& doc,
   // durations would mean nothing.
   nlohmann::json timed = nlohmann::json::array();
   std::string trace_reason;
+  uint64_t frame_rays = 0;  // the traced run's, for the roofline lines
   // RAYLAB_PROBE_NO_TRACE: the metrics pass follows the warm-up directly, as under ncu, for the
   // L2 probes (scripts/probes/probe-l1-carveout.sh) to see whether the trace before it moves its
   // counts.
@@ -228,6 +230,7 @@ void run_gpu(const ProfileOptions& o, const GpuWork& work, nlohmann::json& doc,
   } else {
     ActivityTrace trace;
     RenderStats stats = work.run();
+    frame_rays = stats.rays;
     doc["render_ms"] = stats.render_ms;
     if (stats.kernel_ms >= 0) doc["kernel_ms"] = stats.kernel_ms;
     if (trace.available()) {
@@ -277,6 +280,7 @@ void run_gpu(const ProfileOptions& o, const GpuWork& work, nlohmann::json& doc,
   }
   std::map<std::string, double> timed_ms;
   std::map<std::string, uint32_t> carveout_bytes;
+  nlohmann::json roofline = nlohmann::json::array();
   for (const auto& t : timed) {
     timed_ms[t["name"].get<std::string>()] += t["duration_ms"].get<double>();
     carveout_bytes[t["name"].get<std::string>()] = t["shared_memory_config_bytes"].get<uint32_t>();
@@ -291,9 +295,23 @@ void run_gpu(const ProfileOptions& o, const GpuWork& work, nlohmann::json& doc,
                     timed_ms[name], carveout_bytes[name] / 1024);
       title += buf;
     }
-    print_table(title + ")", aggregate_metric_values(launches), metrics);
+    const std::map<std::string, MetricValue> values = aggregate_metric_values(launches);
+    print_table(title + ")", values, metrics);
+    if (auto line = roofline_line(name, values, timed_ms[name], frame_rays)) {
+      std::printf("  roofline: %s\n", format_roofline(*line).c_str());
+      roofline.push_back(to_json(*line));
+    }
   }
-  if (kernel_order.size() > 1) print_table("all kernels of the frame", result.values, metrics);
+  if (kernel_order.size() > 1) {
+    print_table("all kernels of the frame", result.values, metrics);
+    double frame_ms = 0;
+    for (const auto& [name, ms] : timed_ms) frame_ms += ms;
+    if (auto line = roofline_line("all kernels", result.values, frame_ms, frame_rays)) {
+      std::printf("  roofline: %s\n", format_roofline(*line).c_str());
+      roofline.push_back(to_json(*line));
+    }
+  }
+  if (!roofline.empty()) doc["roofline"] = roofline;
   if (!trace_reason.empty()) std::printf("\nkernel times unavailable: %s\n", trace_reason.c_str());
 }
 
@@ -466,8 +484,10 @@ const CommandRegistrar kProfile{
           ->capture_default_str();
       cmd->add_option("--seed", o->settings.seed, "Random seed")->capture_default_str();
       auto* metrics_opt =
-          cmd->add_option("--metrics", o->metrics,
-                          "paper | all | none | comma-separated catalog or hardware metric names")
+          cmd->add_option(
+                 "--metrics", o->metrics,
+                 "paper | roofline | all | none | comma-separated catalog or hardware metric names "
+                 "(the default adds a roofline line per kernel to the paper's table)")
               ->capture_default_str();
       cmd->add_option("--cache-control", o->cache_control,
                       "none: kernel replay, caches as each pass finds them; all: user replay, "

@@ -4,6 +4,8 @@
 // repeats that check whenever CUPTI is built in).
 #include "profiling/metric_catalog.h"
 
+#include "profiling/roofline.h"
+
 #include <algorithm>
 #include <cctype>
 #include <cmath>
@@ -159,6 +161,22 @@ std::vector<CatalogMetric> build_catalog() {
                      "l1tex__t_bytes_pipe_lsu_mem_local_op_st.sum", false, 0, kInf));
   c.push_back(direct("gpu_time_duration", "Kernel duration during the metrics pass", "ns",
                      "gpu__time_duration.sum", false, 0, kInf));
+  // The roofline group (profiling/roofline.h): bytes at each level of the memory system, and how
+  // much of the issue rate and of the L2 and DRAM bandwidth a kernel used. An SM sub-partition
+  // issues at most one warp instruction a cycle; over elapsed cycles, so idle ones count.
+  c.push_back(direct("l1_bytes", "Bytes of global, local and texture requests at the L1TEX tags",
+                     "bytes", "l1tex__t_bytes.sum", false, 0, kInf));
+  c.push_back(direct("l2_bytes", "Bytes at the L2 slices' tags, every client", "bytes",
+                     "lts__t_bytes.sum", false, 0, kInf));
+  c.push_back(direct("dram_bytes", "Device memory bytes read and written", "bytes",
+                     "dram__bytes.sum", false, 0, kInf));
+  c.push_back(direct("issue_slots_used",
+                     "Cycles in which an SM sub-partition issued an instruction, of all elapsed",
+                     "%", "smsp__issue_active.avg.pct_of_peak_sustained_elapsed", true, 0, 100));
+  c.push_back(direct("l2_pct_of_peak", "L2 sector throughput, of the slices' peak", "%",
+                     "lts__t_sectors.avg.pct_of_peak_sustained_elapsed", true, 0, 100));
+  c.push_back(direct("dram_pct_of_peak", "Device memory throughput, of its peak", "%",
+                     "dram__bytes.sum.pct_of_peak_sustained_elapsed", true, 0, 100));
   return c;
 }
 
@@ -318,6 +336,7 @@ CatalogMetric resolve_metric(const std::string& name) {
 std::vector<std::string> expand_metric_list(const std::string& spec) {
   std::string s = trim(spec);
   if (s == "paper") return paper_metric_names();
+  if (s == "roofline") return roofline_metric_names();
   if (s == "all") {
     std::vector<std::string> names;
     for (const CatalogMetric& m : metric_catalog()) names.push_back(m.name);
@@ -329,7 +348,7 @@ std::vector<std::string> expand_metric_list(const std::string& spec) {
   while (std::getline(in, item, ',')) {
     item = trim(item);
     if (item.empty()) continue;
-    if (item == "paper" || item == "all") {
+    if (item == "paper" || item == "roofline" || item == "all") {
       for (const std::string& n : expand_metric_list(item))
         if (std::find(names.begin(), names.end(), n) == names.end()) names.push_back(n);
       continue;

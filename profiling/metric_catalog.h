@@ -26,7 +26,7 @@ const std::vector<CatalogMetric>& metric_catalog();
 const CatalogMetric* find_metric(const std::string& name);
 
 // "paper" -> the paper's Table 1 metrics + flop_count_dp + branch_efficiency + divergent_branch;
-// "all" -> the catalog; else comma-separated names (catalog names or raw hardware metric names
+// "roofline" -> what a roofline line needs (profiling/roofline.h); "all" -> the catalog; else comma-separated names (catalog names or raw hardware metric names
 // like smsp__inst_executed.sum). Throws std::invalid_argument naming an unknown metric.
 std::vector<std::string> expand_metric_list(const std::string& spec);
 

@@ -680,7 +680,7 @@ def _details_section(results: Results, table_list: list[tables.Table],
         out += [tables.to_html(t, common) for t in sweeps]
         out.append("</div></details>")
     # Per point: its Table 2 (points no sweep covers), its Table 1, its metric chart.
-    per_point = [t for t in table_list if t.kind in ("table1", "table2")]
+    per_point = [t for t in table_list if t.kind in ("table1", "roofline", "table2")]
     chart_by_ids = {tuple(sorted(c.get("records") or [])): c for c in charts
                     if c["kind"] == "metrics"}
     keys = [k for k in tables.varying_keys(results.records) if k != "variant"]

@@ -10,6 +10,8 @@ builders know nothing about output formats; the writers know nothing about resul
 - Table 2 (one per point that no sweep covers): variant, time (median by default), spread (min -
   max and standard deviation), runs, relative time against the baseline variant.
 - Table 1 (one per point with metrics): metric, description, value per variant.
+- Roofline (one per point with the catalog's roofline metrics): per variant, rays per second,
+  instructions and bytes per ray, and the share of the issue rate and bandwidths used.
 - Sweep tables (one per sweep: the records that differ only in spheres, depth and spp, and the
   variant): the swept values down the rows, the variants across, for time, rays per second
   and error.
@@ -69,6 +71,12 @@ METRIC_DESCRIPTIONS = {
     "local_load_bytes": "Local memory bytes loaded",
     "local_store_bytes": "Local memory bytes stored",
     "gpu_time_duration": "Kernel duration during the metrics pass",
+    "l1_bytes": "Bytes of global, local and texture requests at the L1TEX tags",
+    "l2_bytes": "Bytes at the L2 slices' tags, every client",
+    "dram_bytes": "Device memory bytes read and written",
+    "issue_slots_used": "Cycles in which an SM sub-partition issued an instruction, of all elapsed",
+    "l2_pct_of_peak": "L2 sector throughput, of the slices' peak",
+    "dram_pct_of_peak": "Device memory throughput, of its peak",
     # CPU counters (metrics.cpu of CPU variants)
     "wall_ms": "Wall time of the counter pass",
     "cpu_time_ms": "CPU time (user + system) of the counter pass",
@@ -331,6 +339,68 @@ def table1(results: Results, group: list[Record], key: str) -> Table | None:
         caption += f" {hw}."
     return Table(key=key, title="Table 1: Metrics of each variant", caption=caption,
                  columns=columns, rows=rows, data=data, notes=notes, kind="table1")
+
+
+# The catalog's "roofline" group (profiling/roofline.h): what a roofline line is computed from.
+ROOFLINE_METRICS = ("inst_executed", "l1_bytes", "l2_bytes", "dram_bytes", "issue_slots_used",
+                    "l2_pct_of_peak", "dram_pct_of_peak")
+ROOFLINE_LIMITS = (("issue_slots_used", "issue rate"), ("l2_pct_of_peak", "L2 bandwidth"),
+                   ("dram_pct_of_peak", "DRAM bandwidth"))
+
+
+def roofline(rec: Record) -> dict[str, Any] | None:
+    """The frame's roofline figures, as `raylab profile` prints them per kernel: rays per second
+    over the median kernel time, instructions and bytes per ray, and the share of the issue rate
+    and of the L2 and DRAM bandwidth used, the largest being the nearest limit. None without the
+    roofline metrics, rays or a kernel time."""
+    m = rec.metrics()
+    t = rec.kernel
+    rays = rec.rays
+    if not rays or t is None or not t.median or any(n not in m for n in ROOFLINE_METRICS):
+        return None
+    v = {n: m[n]["value"] for n in ROOFLINE_METRICS}
+    limit, name = max((v[k], label) for k, label in ROOFLINE_LIMITS)
+    return {"rays_per_second": rays / (t.median * 1e-3),
+            "warp_instructions_per_ray": v["inst_executed"] / rays,
+            "l1_bytes_per_ray": v["l1_bytes"] / rays,
+            "l2_bytes_per_ray": v["l2_bytes"] / rays,
+            "dram_bytes_per_ray": v["dram_bytes"] / rays,
+            "issue_slots_used_pct": v["issue_slots_used"],
+            "l2_pct_of_peak": v["l2_pct_of_peak"],
+            "dram_pct_of_peak": v["dram_pct_of_peak"],
+            "nearest_limit": name, "nearest_limit_pct": limit}
+
+
+def roofline_table(results: Results, group: list[Record], key: str) -> Table | None:
+    """One row per variant of a point with the roofline metrics: how far each is from its
+    nearest limit, next to its rate."""
+    rows_of = [(r, roofline(r)) for r in group if r.ok]
+    rows_of = [(r, f) for r, f in rows_of if f]
+    if not rows_of:
+        return None
+    columns = [Column("Variant", numeric=False), Column("Rays/s"), Column("Warp inst/ray"),
+               Column("L1", group="Bytes per ray"), Column("L2", group="Bytes per ray"),
+               Column("DRAM", group="Bytes per ray"), Column("Issue slots", group="Used"),
+               Column("L2 bandwidth", group="Used"), Column("DRAM bandwidth", group="Used"),
+               Column("Nearest limit", numeric=False)]
+    rows, data = [], []
+    for r, f in rows_of:
+        rows.append([r.variant, units.si(f["rays_per_second"], "rays/s"),
+                     units.sig(f["warp_instructions_per_ray"]),
+                     units.si(f["l1_bytes_per_ray"], "B"), units.si(f["l2_bytes_per_ray"], "B"),
+                     units.si(f["dram_bytes_per_ray"], "B"),
+                     units.percent(f["issue_slots_used_pct"]), units.percent(f["l2_pct_of_peak"]),
+                     units.percent(f["dram_pct_of_peak"]),
+                     f"{f['nearest_limit']} ({units.percent(f['nearest_limit_pct'])})"])
+        data.append({"variant": r.variant, **f})
+    caption = (f"Distance to the limit ({describe_point(group[0].params)}): every kernel of the "
+               "frame, per ray of the frame, rates over the median kernel time; issue slots are "
+               "the cycles in which an SM sub-partition issued, of one a cycle.")
+    hw = hardware_line(results, group)
+    if hw:
+        caption += f" {hw}."
+    return Table(key=key, title="Roofline: rays per second against the nearest limit",
+                 caption=caption, columns=columns, rows=rows, data=data, kind="roofline")
 
 
 # ---------------------------------------------------------------------------------------------
@@ -621,6 +691,10 @@ def build_tables(results: Results, opts: Options | None = None,
     for g in points:
         s = slug(g[0].params, keys)
         t = table1(results, g, key="table1" + (f"-{s}" if s else ""))
+        if t:
+            t.records = list(g)
+            tables.append(t)
+        t = roofline_table(results, g, key="roofline" + (f"-{s}" if s else ""))
         if t:
             t.records = list(g)
             tables.append(t)

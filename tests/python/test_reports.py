@@ -674,3 +674,31 @@ def test_unfinished_run_reads_the_jsonl(tmp_path):
     res = raylab_results.load(str(tmp_path / "run.json"))
     assert len(res.records) == 6
     assert "unfinished run" in res.warnings[0]
+
+
+def test_roofline_table_from_the_roofline_metrics(tmp_path):
+    doc = json.load(open(os.path.join(DATA, "table2.json")))
+    rec = next(r for r in doc["records"] if r["params"]["variant"] == "cuda-fixed")
+    rays = rec["rays"]
+    values = {"inst_executed": (400.0 * rays, "count"), "l1_bytes": (800.0 * rays, "bytes"),
+              "l2_bytes": (200.0 * rays, "bytes"), "dram_bytes": (2.5 * rays, "bytes"),
+              "issue_slots_used": (41.5, "%"), "l2_pct_of_peak": (63.0, "%"),
+              "dram_pct_of_peak": (0.4, "%")}
+    for name, (v, unit) in values.items():
+        rec["metrics"]["values"][name] = {"value": v, "unit": unit, "source": []}
+    path = tmp_path / "roofline.json"
+    path.write_text(json.dumps(doc))
+    res = raylab_results.load(str(path))
+    roof = [t for t in tables.build_tables(res) if t.kind == "roofline"]
+    assert len(roof) == 1, "only cuda-fixed has the roofline metrics"
+    (row,) = roof[0].data
+    fixed = next(r for r in res.records if r.variant == "cuda-fixed")
+    assert row["variant"] == "cuda-fixed"
+    assert row["rays_per_second"] == pytest.approx(rays / (fixed.kernel.median * 1e-3))
+    assert row["warp_instructions_per_ray"] == pytest.approx(400)
+    assert row["l2_bytes_per_ray"] == pytest.approx(200)
+    assert row["dram_bytes_per_ray"] == pytest.approx(2.5)
+    assert (row["nearest_limit"], row["nearest_limit_pct"]) == ("L2 bandwidth", 63.0)
+    assert roof[0].rows[0][-1] == "L2 bandwidth (63.0%)"
+    # A record without them (the fixture as it is) has no roofline table.
+    assert not [t for t in tables.build_tables(load("table2.json")) if t.kind == "roofline"]
