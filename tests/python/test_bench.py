@@ -214,8 +214,10 @@ def test_commit_against_itself_is_within_budget(history):
 def test_bisect_finds_the_slow_commit_and_resumes(history):
     h, c = history, history.commits
     out = os.path.join(h.root, "bisect")
+    # c2 makes the point 3x slower (+200%); a threshold of +100% leaves room for the noise of
+    # 48x27 frames on a loaded 2-core machine, where +25% once judged c1 bad.
     args = ["--bisect", c["base"], c["c3"], h.spec, "--only", "variant=cpu-baseline",
-            "--threshold", "25", "-o", out, "--preset", "cpu", "--cache-dir", h.cache]
+            "--threshold", "100", "-o", out, "--preset", "cpu", "--cache-dir", h.cache]
     p = h.bench(*args)
     assert p.returncode == 0
     assert f"first slower commit: {c['c2']}" in p.stdout
