@@ -46,8 +46,8 @@
 #                    variant (SpawningCase, LightOnTheSurface, the agreement cases), cuda-reference
 #                    against reference (CudaReference), and the fp64 check of the SASS
 #   spawn-cost       cuda-bvh (and cpu-bvh on the 16 cores) on the paper's workload, built from
-#                    .spawn-base/ (the commit before the spawning change: carry it after
-#                    scripts/make-spawn-base.sh) and from this tree, alternating
+#                    .spawn-base/ (the tree without the spawning change, main by default:
+#                    carry it after scripts/make-spawn-base.sh) and from this tree, alternating
 #                    (scripts/spawn-cost.sh; ROUNDS, default 5)
 #   sweep-spp-paper  experiments/specs/sweep-spp-paper.json: speed against error of every variant
 #                    at the paper's workload against cuda-reference's 1024-spp fp64 image, and

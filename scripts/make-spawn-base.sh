@@ -1,12 +1,19 @@
 #!/usr/bin/env bash
-# The source of the commit before the spawning change (issue 22), in .spawn-base/, for the
-# device machine to build beside the current tree and time against it (scripts/device-session.sh
-# spawn-cost; carry .spawn-base there). Default: the first parent of the branch's first commit
-# that touched renderers/core/float_error.h.
+# The source of the tree before the spawning change (issue 22), in .spawn-base/, for the device
+# machine to build beside the current tree and time against it (scripts/device-session.sh
+# spawn-cost; carry .spawn-base there). Default: `main` while it lacks the change (the branch
+# has main merged in, so the two trees differ by issue 22's work alone), else the first parent
+# of the commit that added renderers/core/float_error.h.
 # Usage: scripts/make-spawn-base.sh [COMMIT]
 set -euo pipefail
 cd "$(dirname "$0")/.."
-commit=${1:-$(git log --format=%H --diff-filter=A -- renderers/core/float_error.h | tail -1)^}
+if [ $# -ge 1 ]; then
+  commit=$1
+elif git rev-parse -q --verify main >/dev/null && ! git cat-file -e main:renderers/core/float_error.h 2>/dev/null; then
+  commit=main
+else
+  commit=$(git log --format=%H --diff-filter=A -- renderers/core/float_error.h | tail -1)^
+fi
 commit=$(git rev-parse --short=12 "$commit")
 rm -rf .spawn-base
 mkdir -p .spawn-base
