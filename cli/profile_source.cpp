@@ -31,7 +31,7 @@ nlohmann::json read_json_file(const std::string& path) {
   if (!in) throw UsageError("cannot read " + path);
   try {
     return nlohmann::json::parse(in);
-  } catch (const nlohmann::json::parse_error& e) {
+  } catch (const nlohmann::json::exception& e) {  // parse_error; out_of_range for 1e999
     throw UsageError(path + ": not valid JSON (" + e.what() + ")");
   }
 }

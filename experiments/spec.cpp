@@ -412,7 +412,7 @@ ExperimentSpec parse_spec(const std::string& text, const std::string& origin) {
   json doc;
   try {
     doc = json::parse(text, nullptr, true, /*ignore_comments=*/true);
-  } catch (const json::parse_error& e) {
+  } catch (const json::exception& e) {  // parse_error, and out_of_range for a number like 1e999
     throw SpecError(origin + ": not valid JSON: " + e.what());
   }
   if (!doc.is_object()) p.fail("(top level)", "expected an object");

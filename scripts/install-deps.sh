@@ -57,7 +57,15 @@ else
 fi
 echo "install-deps: installing ${missing[*]}"
 export DEBIAN_FRONTEND=noninteractive
-"${sudo[@]}" apt-get update -qq
-"${sudo[@]}" apt-get install -y -qq --no-install-recommends "${missing[@]}" >/dev/null
+# Without network (the device machine) apt fails fast instead of retrying; the venv still gets
+# its wheel from .device-debs/wheels/ before the failure is reported.
+apt_options=(-o Acquire::Retries=0 -o Acquire::http::Timeout=20)
+if ! { "${sudo[@]}" apt-get update -qq "${apt_options[@]}" &&
+       "${sudo[@]}" apt-get install -y -qq --no-install-recommends "${apt_options[@]}" \
+         "${missing[@]}" >/dev/null; }; then
+  echo "install-deps: could not install ${missing[*]}" >&2
+  install_venv
+  exit 1
+fi
 echo "install-deps: done"
 install_venv

@@ -146,6 +146,7 @@ TEST(ExperimentSpec, ErrorsNameTheFileAndTheField) {
     std::string text, expected;
   } cases[] = {
       {"{", "t.json: not valid JSON"},
+      {R"({"name": "x", "seed": 1e999})", "t.json: not valid JSON"},  // nlohmann's out_of_range
       {R"({"scenes": [], "axes": {}})", "t.json: name: missing"},
       {R"({"name": "x", "axes": {"variant": "a"}})", "t.json: scenes: missing"},
       {R"({"name": "x", )" + base + "}", "t.json: axes: missing"},
