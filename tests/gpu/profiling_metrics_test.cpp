@@ -5,6 +5,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstdio>
 #include <filesystem>
 #include <memory>
 #include <string>
@@ -14,6 +15,7 @@
 #include "profiling/gpu_devices.h"
 #include "profiling/metric_catalog.h"
 #include "profiling/metrics_collector.h"
+#include "profiling/roofline.h"
 #include "renderers/registry.h"
 #include "renderers/scene/generator.h"
 #include "renderers/scene/scene_json.h"
@@ -182,6 +184,32 @@ TEST(PaperFindings, DoublesLeakInCudaBaselineOnly) {
   ASSERT_EQ(fixed.result.status, "ok") << fixed.result.reason;
   EXPECT_GT(baseline.result.values.at("flop_count_dp").value, 0);
   EXPECT_EQ(fixed.result.values.at("flop_count_dp").value, 0);
+}
+
+// The roofline line of the paper's brute-force kernel: it reads every sphere for every ray, so
+// bytes at L1 per ray are at least a few spheres' worth, its instructions per ray in the hundreds
+// at least, and the shares of the issue rate and bandwidths real percentages.
+TEST(PaperFindings, RooflineLineOfCudaFixed) {
+  REQUIRE_GPU();
+  const Profiled p = profile_variant("cuda-fixed", {"roofline"});
+  if (!p.skip.empty()) GTEST_SKIP() << p.skip;
+  ASSERT_EQ(p.result.status, "ok") << p.result.reason;
+  std::unique_ptr<Renderer> renderer = Registry::instance().get("cuda-fixed").create();
+  renderer->prepare(paper_scene(), test_settings());
+  Image image;
+  renderer->render(image);
+  const RenderStats stats = renderer->render(image);
+  ASSERT_GT(stats.rays, 0u);
+  ASSERT_GT(stats.kernel_ms, 0);
+  const auto line = roofline_line("frame", p.result.values, stats.kernel_ms, stats.rays);
+  ASSERT_TRUE(line) << "roofline metrics missing from the collector's values";
+  EXPECT_GT(line->warp_instructions_per_ray, 100) << format_roofline(*line);
+  EXPECT_GT(line->l1_bytes_per_ray, 16 * 4) << format_roofline(*line);
+  EXPECT_GT(line->issue_slots_used_pct, 0) << format_roofline(*line);
+  EXPECT_LE(line->issue_slots_used_pct, 100) << format_roofline(*line);
+  EXPECT_LE(line->l2_pct_of_peak, 100) << format_roofline(*line);
+  EXPECT_LE(line->dram_pct_of_peak, 100) << format_roofline(*line);
+  std::printf("cuda-fixed roofline: %s\n", format_roofline(*line).c_str());
 }
 
 TEST(CollectorFailures, UnsupportedHardwareMetricIsNamed) {
