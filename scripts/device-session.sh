@@ -125,7 +125,9 @@ run_step() {  # name, directory for its logs
     probe-in-ncu) ensure_built "$dir" && OUT=$dir scripts/probes/probe-in-ncu.sh "$bin" ;;
     probe-restack) ensure_built "$dir" && OUT=$dir scripts/probes/probe-restack.sh "$bin" ;;
     probe-capacity) ensure_built "$dir" && OUT=$dir scripts/probes/probe-l2-capacity.sh "$bin" ;;
-    demo) ensure_raylab "$dir" || return 1
+    demo) # Without the tests: demo.sh builds every target of the preset it is given.
+      { cmake --preset gpu -DBUILD_TESTING=OFF && cmake --build --preset gpu -j "$(nproc)"; } \
+        >"$dir/build.log" 2>&1 || { tail -n 30 "$dir/build.log"; return 1; }
       RAYLAB_DEMO_PRESET=gpu scripts/demo.sh || return 1
       cp out/quick-gpu.json "$dir"/ && cp out/report/*.md "$dir"/ &&
         cp out/report/report.html "$dir"/ ;;
