@@ -6,6 +6,7 @@
 
 #include <cerrno>
 #include <cstdio>
+#include <cstdlib>
 #include <cstring>
 #include <iostream>
 #include <stdexcept>
@@ -18,10 +19,13 @@ namespace raylab::cli {
 namespace {
 constexpr const char* kSystemPython = "/usr/bin/python3";
 
-// The project's virtual environment (scripts/install-deps.sh: Debian's python with
-// --system-site-packages, plus the PyPI packages Debian lacks, such as flip-evaluator) when
-// it is there, else Debian's python: the reports work without the venv and say what is missing.
+// RAYLAB_PYTHON when set (a machine whose Debian python lacks numpy and matplotlib, as the
+// device's image, whose own python3 has them); else the project's virtual environment
+// (scripts/install-deps.sh: Debian's python with --system-site-packages, plus the PyPI packages
+// Debian lacks, such as flip-evaluator) when it is there, else Debian's python: the reports work
+// without the venv and say what is missing.
 std::string python_for(const std::string& source) {
+  if (const char* python = std::getenv("RAYLAB_PYTHON"); python && *python) return python;
   const std::string venv = source + "/.venv/bin/python3";
   return access(venv.c_str(), X_OK) == 0 ? venv : kSystemPython;
 }

@@ -449,6 +449,12 @@ SamplingPass run_sampling_pass(const cupti::Api& a, const std::function<void()>&
     info.back().attributeType = type;
     return info.back().attributeData;
   };
+  // Every stall reason, as CUPTI's samples configure it (the _not_issued ones are dropped when
+  // read); the buffers above have room for all of them per PC.
+  auto& stall_reasons =
+      attr(CUPTI_PC_SAMPLING_CONFIGURATION_ATTR_TYPE_STALL_REASON).stallReasonData;
+  stall_reasons.stallReasonCount = reason_count;
+  stall_reasons.pStallReasonIndex = reason_index.data();
   attr(CUPTI_PC_SAMPLING_CONFIGURATION_ATTR_TYPE_ENABLE_START_STOP_CONTROL)
       .enableStartStopControlData.enableStartStopControl = 1;
   attr(CUPTI_PC_SAMPLING_CONFIGURATION_ATTR_TYPE_COLLECTION_MODE)
@@ -492,6 +498,11 @@ SamplingPass run_sampling_pass(const cupti::Api& a, const std::function<void()>&
       period = q.attributeData.samplingPeriodData.samplingPeriod;
   }
 
+  // Nothing of earlier work may run into the sampled range.
+  if (cudaError_t e = cudaDeviceSynchronize(); e != cudaSuccess) {
+    out.part = unavailable_part(cuda_error("cudaDeviceSynchronize before the sampled frame", e));
+    return out;
+  }
   CUpti_PCSamplingStartParams start_params{};
   start_params.size = CUpti_PCSamplingStartParamsSize;
   start_params.ctx = ctx;
@@ -516,34 +527,23 @@ SamplingPass run_sampling_pass(const cupti::Api& a, const std::function<void()>&
     return out;
   }
 
-  // Read until CUPTI has nothing left; each read returns at most the buffer's PCs.
-  SamplingBuffer read(kBufferPcs, reason_count);
+  // What CUPTI decoded at stop is already in the configuration's buffer; each later read
+  // (into the same buffer, as CUPTI's own tools read it) brings at most its PCs more, until none
+  // remain. Reading only into a buffer of our own returned no sample on an H100 (2026-12-17).
   std::map<std::tuple<uint64_t, std::string, uint64_t>, PcRecord> by_pc;
   std::map<uint64_t, std::pair<uint64_t, uint64_t> > totals_of_range;  // range -> total, dropped
   uint64_t non_user = 0;
   bool buffer_full = false;
   std::set<char*> function_names;
-  size_t reads = 0;
-  for (;; ++reads) {
-    read.data.totalNumPcs = 0;
-    read.data.remainingNumPcs = 0;
-    CUpti_PCSamplingGetDataParams get{};
-    get.size = CUpti_PCSamplingGetDataParamsSize;
-    get.ctx = ctx;
-    get.pcSamplingData = &read.data;
-    const CUptiResult r = a.cuptiPCSamplingGetData(&get);
-    if (r == CUPTI_ERROR_OUT_OF_MEMORY) buffer_full = true;
-    if (r != CUPTI_SUCCESS && r != CUPTI_ERROR_OUT_OF_MEMORY) {
-      out.part = unavailable_part(cupti::error_message(a, "cuptiPCSamplingGetData", r));
-      return out;
-    }
-    buffer_full = buffer_full || read.data.hardwareBufferFull;
-    auto& range = totals_of_range[read.data.rangeId];
-    range.first = std::max(range.first, read.data.totalSamples);
-    range.second = std::max(range.second, read.data.droppedSamples);
-    non_user = std::max(non_user, read.data.nonUsrKernelsTotalSamples);
-    for (size_t i = 0; i < read.data.totalNumPcs; ++i) {
-      const CUpti_PCSamplingPCData& pc = read.pcs[i];
+  CUpti_PCSamplingData& data = config_buffer.data;
+  const auto consume = [&] {
+    buffer_full = buffer_full || data.hardwareBufferFull;
+    auto& range = totals_of_range[data.rangeId];
+    range.first = std::max(range.first, data.totalSamples);
+    range.second = std::max(range.second, data.droppedSamples);
+    non_user = std::max(non_user, data.nonUsrKernelsTotalSamples);
+    for (size_t i = 0; i < data.totalNumPcs; ++i) {
+      const CUpti_PCSamplingPCData& pc = config_buffer.pcs[i];
       if (pc.functionName) function_names.insert(pc.functionName);
       const std::string function = pc.functionName ? pc.functionName : "";
       PcRecord& rec = by_pc[{pc.cubinCrc, function, pc.pcOffset}];
@@ -557,7 +557,24 @@ SamplingPass run_sampling_pass(const cupti::Api& a, const std::function<void()>&
         rec.samples += pc.stallReason[s].samples;
       }
     }
-    if (read.data.remainingNumPcs == 0 || reads > 10000) break;
+  };
+  consume();
+  size_t reads = 0;
+  for (bool first = true; first || data.remainingNumPcs > 0; first = false) {
+    if (++reads > 10000) break;
+    data.totalNumPcs = 0;
+    CUpti_PCSamplingGetDataParams get{};
+    get.size = CUpti_PCSamplingGetDataParamsSize;
+    get.ctx = ctx;
+    get.pcSamplingData = &data;
+    const CUptiResult r = a.cuptiPCSamplingGetData(&get);
+    if (r == CUPTI_ERROR_OUT_OF_MEMORY) buffer_full = true;
+    if (r != CUPTI_SUCCESS && r != CUPTI_ERROR_OUT_OF_MEMORY) {
+      for (char* f : function_names) std::free(f);
+      out.part = unavailable_part(cupti::error_message(a, "cuptiPCSamplingGetData", r));
+      return out;
+    }
+    consume();
   }
   for (char* f : function_names) std::free(f);
   uint64_t total = 0, dropped = 0;
@@ -575,7 +592,7 @@ SamplingPass run_sampling_pass(const cupti::Api& a, const std::function<void()>&
               {"dropped", dropped},
               {"hardware_buffer_full", buffer_full},
               {"non_user_kernel_samples", non_user},
-              {"reads", reads + 1},
+              {"reads", reads},
               {"frame_ms", frame_ms},
               {"pass_ms", ms_since(start)},
               {"stall_reasons", reason_names}};
@@ -632,14 +649,18 @@ class Correlator {
 std::string kernel_level_counters(const std::function<void()>& work,
                                   const std::vector<std::string>& sass_metrics,
                                   std::map<std::string, std::map<std::string, double> >& out,
-                                  std::vector<std::string>& skipped) {
+                                  std::vector<std::string>& skipped, nlohmann::json& seen) {
   std::vector<std::string> names;
   for (const std::string& m : sass_metrics) names.push_back(m + ".sum");
   for (int attempt = 0; attempt < 12 && !names.empty(); ++attempt) {
     MetricsResult r = collect_gpu_metrics(names, work);
     if (r.status == "ok") {
-      for (const KernelMetrics& k : r.kernels)
+      // What the range profiler saw, for a check that finds no kernel of a profiled name.
+      seen = {{"kernels", nlohmann::json::array()}, {"note", r.reason}};
+      for (const KernelMetrics& k : r.kernels) {
+        seen["kernels"].push_back(k.name);
         for (const auto& [name, v] : k.values) out[k.name][name] += v.value;
+      }
       return "";
     }
     // "metric X is not supported on GH100 (...)": drop X and try again.
@@ -751,7 +772,8 @@ nlohmann::json collect_source_profile(const std::function<void()>& work,
   if (options.kernel_level_check && !sass_metrics.empty()) {
     std::map<std::string, std::map<std::string, double> > level;
     std::vector<std::string> skipped;
-    std::string e = kernel_level_counters(work, sass_metrics, level, skipped);
+    nlohmann::json seen;
+    std::string e = kernel_level_counters(work, sass_metrics, level, skipped, seen);
     if (!e.empty()) {
       doc["check"] = unavailable_part(e);
     } else {
@@ -770,6 +792,7 @@ nlohmann::json collect_source_profile(const std::function<void()>& work,
       doc["check"] = {{"status", ok ? "ok" : "failed"},
                       {"reason", ok ? "" : "a per-line sum differs from the kernel-level counter"},
                       {"not_checked", skipped},
+                      {"kernel_level", seen},
                       {"rows", rows}};
     }
   } else {

@@ -128,7 +128,14 @@ run_step() {  # name, directory for its logs
     demo) # Without the tests: demo.sh builds every target of the preset it is given.
       { cmake --preset gpu -DBUILD_TESTING=OFF && cmake --build --preset gpu -j "$(nproc)"; } \
         >"$dir/build.log" 2>&1 || { tail -n 30 "$dir/build.log"; return 1; }
-      RAYLAB_DEMO_PRESET=gpu scripts/demo.sh || return 1
+      # The image's Debian python has no numpy or matplotlib; its own python3 has both. FLIP's
+      # wheel (.device-debs/wheels) goes beside it, in a folder of its own.
+      local py; py=$(command -v python3)
+      "$py" -m pip install -q --no-index --no-deps --target /tmp/raylab-site \
+        --find-links .device-debs/wheels flip-evaluator==1.7 ||
+        echo "device-session: flip-evaluator not installed: the report will say FLIP is missing"
+      PYTHONPATH=/tmp/raylab-site RAYLAB_PYTHON=$py RAYLAB_DEMO_PRESET=gpu scripts/demo.sh ||
+        return 1
       cp out/quick-gpu.json "$dir"/ && cp out/report/*.md "$dir"/ &&
         cp out/report/report.html "$dir"/ ;;
     bench-table2) ensure_raylab "$dir" && bench_repo 0a9792b || return 1

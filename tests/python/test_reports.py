@@ -602,6 +602,23 @@ def test_raylab_report_runs_the_script(tmp_path):
 
 
 @needs_bin
+def test_raylab_python_names_the_interpreter(tmp_path):
+    # An interpreter that only says who it is and what it was asked to run.
+    fake = tmp_path / "python"
+    fake.write_text("#!/bin/sh\necho \"fake python: $1\"\n")
+    fake.chmod(0o755)
+    p = subprocess.run([RAYLAB_BIN, "report", os.path.join(DATA, "table2.json"), "-o",
+                        str(tmp_path / "o")], capture_output=True, text=True, timeout=60,
+                       env={**os.environ, "RAYLAB_PYTHON": str(fake)})
+    assert p.returncode == 0, p.stderr
+    assert "fake python: " in p.stdout and p.stdout.strip().endswith("reports/report.py")
+    p = subprocess.run([RAYLAB_BIN, "report", os.path.join(DATA, "table2.json"), "-o",
+                        str(tmp_path / "o")], capture_output=True, text=True, timeout=60,
+                       env={**os.environ, "RAYLAB_PYTHON": str(tmp_path / "missing")})
+    assert p.returncode != 0 and f"cannot run {tmp_path / 'missing'}" in p.stderr
+
+
+@needs_bin
 def test_raylab_report_passes_per_point_on(tmp_path):
     out = tmp_path / "o"
     p = subprocess.run([RAYLAB_BIN, "report", os.path.join(DATA, "sweeps.json"), "-o", str(out),
