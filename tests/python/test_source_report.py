@@ -697,3 +697,43 @@ def test_kernel_slugs_are_file_safe_and_unique():
     for s in slugs:
         assert re.fullmatch(r"[A-Za-z0-9_.-]+", s) and len(s) <= source_report.SLUG_CHARS + 4
         assert not s.startswith(".")
+
+
+# ---------------------------------------------------------------------------------------------
+# Profiles recorded on a GPU (data/source/h100/: raylab profile --source on an H100, 2026-12-17,
+# at 6968804): the SASS pass and line mapping as the device gave them. Their sampling pass read
+# no sample and their per-line check found no kernel-level value, the two faults that first run
+# showed (fixed after it); the pages must still say so rather than fail.
+
+H100 = os.path.join(SOURCE, "h100")
+
+
+def test_recorded_cuda_fixed_profile_renders_every_line(tmp_path):
+    doc = json.load(open(os.path.join(H100, "cuda-fixed-640x360.json"), encoding="utf-8"))
+    prof = source_profile.parse_profile(doc)
+    (kernel,) = prof.kernels
+    assert kernel.name == "render_fixed" and kernel.has_line_info
+    # The per-line instruction counts add up to the kernel's, less what no line claimed.
+    inst = "smsp__sass_inst_executed"
+    on_lines = sum(ln.counters.get(inst, 0) for ln in kernel.lines)
+    assert on_lines + kernel.unattributed["counters"].get(inst, 0) == kernel.totals[inst]
+    # The brute-force loop over spheres is where the time goes: its hottest lines are the
+    # ray/sphere test's arithmetic and loop, in renderers/core.
+    top = kernel.top_lines(inst, 5)
+    assert all(ln.file.startswith("renderers/core/") for ln in top), [ln.file for ln in top]
+    path = tmp_path / "render_fixed.html"
+    path.write_text(source_report.kernel_page(prof, kernel, source_report.SourceFiles([])))
+    root, text = parse_html(str(path))
+    assert len(root.find_all("tr", "line")) == len([ln for ln in kernel.lines
+                                                    if ln.has_instructions])
+    assert "no sample" in text  # the sampling pass's reason, shown
+
+
+def test_recorded_calibration_divergence_is_on_the_split_line():
+    doc = json.load(open(os.path.join(H100, "calibration.json"), encoding="utf-8"))
+    prof = source_profile.parse_profile(doc)
+    (kernel,) = prof.kernels
+    divergent = "smsp__sass_branch_targets_threads_divergent"
+    lines = [ln for ln in kernel.lines if ln.counters.get(divergent, 0) > 0]
+    assert len(lines) == 1 and lines[0].counters[divergent] == kernel.totals[divergent] > 0
+    assert "lane < 16" in (lines[0].code or "")
