@@ -41,6 +41,30 @@ constexpr size_t kMaxNesting = 64;
 // ---------------------------------------------------------------------------------------------
 // Errors
 
+// Control characters of the input (a key "c\nter", say) written as escapes: each error stays one
+// line that starts with the file's name.
+std::string printable(std::string_view text) {
+  std::string out;
+  out.reserve(text.size());
+  for (const char c : text) {
+    const auto u = static_cast<unsigned char>(c);
+    if (c == '\n') {
+      out += "\\n";
+    } else if (c == '\r') {
+      out += "\\r";
+    } else if (c == '\t') {
+      out += "\\t";
+    } else if (u < 0x20 || u == 0x7f) {
+      char buf[8];
+      std::snprintf(buf, sizeof buf, "\\x%02x", u);
+      out += buf;
+    } else {
+      out += c;
+    }
+  }
+  return out;
+}
+
 class ErrorLog {
  public:
   explicit ErrorLog(std::string file) : file_(std::move(file)) {}
@@ -48,13 +72,13 @@ class ErrorLog {
   void add(std::string_view place, const std::string& message) {
     ++count_;
     if (lines_.size() < kMaxListedErrors)
-      lines_.push_back(file_ + ": " + std::string(place.empty() ? "(top level)" : place) + ": " +
-                       message);
+      lines_.push_back(file_ + ": " + printable(place.empty() ? "(top level)" : place) + ": " +
+                       printable(message));
   }
   // A message that already names its place (from validate_scene).
   void add_plain(const std::string& message) {
     ++count_;
-    if (lines_.size() < kMaxListedErrors) lines_.push_back(file_ + ": " + message);
+    if (lines_.size() < kMaxListedErrors) lines_.push_back(file_ + ": " + printable(message));
   }
   size_t count() const { return count_; }
   std::vector<std::string> lines() const {

@@ -422,3 +422,25 @@ TEST(SceneErrors, DeepNestingIsRejectedQuickly) {
 
 }  // namespace
 }  // namespace raylab
+
+namespace raylab {
+namespace {
+
+// A key with a control character in it (the fuzzer's "c\nter"): the error quotes it escaped, so
+// it stays one line naming the file.
+TEST(SceneErrors, ControlCharactersInKeysAreEscaped) {
+  json scene = minimal_scene();
+  scene["spheres"][0]["c\nter\x01"] = 1;
+  const std::string e = load_error(scene);
+  EXPECT_HAS(e, "test.json: spheres[0].c\\nter\\x01: unknown field");
+  EXPECT_EQ(e.find("ter\x01"), std::string::npos) << e;
+  for (size_t at = 0; at < e.size();) {
+    EXPECT_EQ(e.compare(at, 11, "test.json: "), 0) << e;
+    const size_t end = e.find('\n', at);
+    if (end == std::string::npos) break;
+    at = end + 1;
+  }
+}
+
+}  // namespace
+}  // namespace raylab
