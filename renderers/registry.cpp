@@ -2,6 +2,8 @@
 
 #include <algorithm>
 
+#include "renderers/edit_distance.h"
+
 namespace raylab {
 
 // One line per variant. Declared here rather than in a header: nothing else calls them.
@@ -52,26 +54,6 @@ const KnownVariant* find_known_variant(const std::string& name) {
     if (name == v.name) return &v;
   return nullptr;
 }
-
-namespace {
-
-// Levenshtein distance: insertions, deletions and substitutions cost 1.
-size_t edit_distance(const std::string& a, const std::string& b) {
-  std::vector<size_t> row(b.size() + 1);
-  for (size_t j = 0; j <= b.size(); ++j) row[j] = j;
-  for (size_t i = 1; i <= a.size(); ++i) {
-    size_t diagonal = row[0];
-    row[0] = i;
-    for (size_t j = 1; j <= b.size(); ++j) {
-      size_t above = row[j];
-      row[j] = std::min({row[j] + 1, row[j - 1] + 1, diagonal + (a[i - 1] == b[j - 1] ? 0 : 1)});
-      diagonal = above;
-    }
-  }
-  return row[b.size()];
-}
-
-}  // namespace
 
 std::vector<std::string> similar_variant_names(const std::string& name) {
   const size_t allowed = std::max<size_t>(3, name.size() / 3);

@@ -239,7 +239,9 @@ def dry_run(results, spec=SPEC, *extra, cwd):
     return p.stdout
 
 
-def placeholders(text, folder):
+def with_stable_paths(text, folder):
+    """`text` with this machine's paths (the binary, the spec, the temporary folder) written as
+    @RAYLAB@, @SPEC@ and @DIR@, so it compares with the golden file on any machine."""
     for path, name in ((os.path.realpath(RAYLAB_BIN), "@RAYLAB@"), (SPEC, "@SPEC@"),
                        (str(folder), "@DIR@")):
         text = text.replace(path, name)
@@ -253,7 +255,7 @@ def test_dry_run_is_stable_and_submits_nothing(tmp_path):
     assert first == second
     assert not (tmp_path / "sweep.slurm" / "submissions.json").exists()
     assert not (tmp_path / "sweep.parts").exists()
-    text = placeholders(first, tmp_path)
+    text = with_stable_paths(first, tmp_path)
     if os.environ.get("RAYLAB_UPDATE_GOLDEN") == "1":
         with open(GOLDEN, "w") as f:
             f.write(text)
