@@ -19,8 +19,10 @@ run() {  # label, then environment assignments
 }
 {
   echo "# cuda-bvh experiments: $(nvidia-smi --query-gpu=name,clocks.sm,clocks.mem --format=csv,noheader 2>/dev/null)"
-  run "persistent warps (default)"
+  run "persistent warps, 4 blocks/SM (default)"
   run "static tiles" RAYLAB_BVH_PERSISTENT=0
+  run "launch bounds, no minimum (96 regs)" RAYLAB_BVH_MIN_BLOCKS=0
+  run "min 1 block/SM (135 regs)" RAYLAB_BVH_MIN_BLOCKS=1
   run "persistent, min 6 blocks/SM" RAYLAB_BVH_MIN_BLOCKS=6
   run "persistent, min 8 blocks/SM" RAYLAB_BVH_MIN_BLOCKS=8
   VARIANT=cuda-bvh-general run "general kernel (all features)"

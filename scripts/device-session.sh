@@ -15,6 +15,8 @@
 #   sweep-spheres    sweep-spheres.json for cuda-bvh (build time and scaling targets)
 #   profile-bvh      raylab profile --metrics all on cuda-bvh, the paper's workload
 #   bvh-experiments  scripts/bvh-experiments.sh
+#   sass-stats       scripts/sass-stats.sh: each cuda-bvh kernel's instructions, branches,
+#                    reconvergence markers, local loads and stores, registers
 #   source-tests     build, then the source profiler's GPU tests (calibration kernel, the
 #                    per-line check on cuda-fixed, cuda-iterative, cuda-bvh)
 #   source-profiles  raylab profile --source on the paper's workload for cuda-fixed,
@@ -93,7 +95,8 @@ run_step() {  # name, directory for its logs
     profile-bvh) ensure_built "$dir" &&
       "$bin" profile --scene scenes/paper-benchmark.json --variant cuda-bvh --width 1280 \
         --height 720 --spp 5 --depth 5 --metrics all --json "$dir/profile-cuda-bvh.json" ;;
-    bvh-experiments) ensure_built "$dir" && OUT=$dir RUNS=${RUNS:-3} scripts/bvh-experiments.sh "$bin" ;;
+    bvh-experiments) ensure_raylab "$dir" && OUT=$dir RUNS=${RUNS:-3} scripts/bvh-experiments.sh "$bin" ;;
+    sass-stats) ensure_raylab "$dir" && scripts/sass-stats.sh >"$dir/sass-stats.txt" 2>&1 ;;
     source-tests) ensure_built "$dir" && cd build/gpu &&
       ctest -L gpu -R "SourceProfile" --output-on-failure ;;
     source-profiles) ensure_raylab "$dir" || return 1

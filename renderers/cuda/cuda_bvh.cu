@@ -63,11 +63,18 @@ __device__ __forceinline__ void render_tile(const SceneView& scene, const PixelJ
   if (lane == 0 && total) atomicAdd(job.ray_counter, total);
 }
 
-// MinBlocks > 0 asks ptxas for that many resident blocks per SM (fewer registers, more
-// warps to hide latency): an experiment knob, RAYLAB_BVH_MIN_BLOCKS. StackSize: the traversal
-// stack, at least the tree's depth: kBvhStackSize for the SAH builder's trees, kLbvhStackSize
-// for the GPU LBVH's. Each tree gets the kernel with its own, as the per-thread stack frame
-// lives in local memory (ptxas -v, sm_90: 512 B with the LBVH's stack, 256 B with the SAH's).
+// Blocks per SM asked of ptxas (__launch_bounds__'s second argument), which sets its register
+// budget: 65536 / (128 threads x 4) = 128 registers. With the thread count alone, ptxas 13.0
+// chooses its own budget, and since the spawning rules of intersect.h it chose 96 registers and
+// spilled 352 bytes (the paper's set) and 616 (all features) where 128 registers spill 8 and
+// 124 (ptxas -v, sm_90); 125-128 registers, no spills, before them. Other values are the
+// occupancy experiment, RAYLAB_BVH_MIN_BLOCKS (kExperimentMinBlocks; 0: the thread count alone).
+constexpr int kMinBlocks = 4;
+constexpr int kExperimentMinBlocks[] = {0, 1, 6, 8};
+
+// StackSize: the traversal stack, at least the tree's depth: kBvhStackSize for the SAH
+// builder's trees, kLbvhStackSize for the GPU LBVH's. Each tree gets the kernel with its own, as
+// the per-thread stack frame lives in local memory (ptxas -v, sm_90: 256 B more with the LBVH's).
 template <uint32_t Features, int MinBlocks, uint32_t StackSize = kBvhStackSize>
 __global__ void __launch_bounds__(32 * kWarpsPerBlock, MinBlocks)
     render_bvh(const SceneView* scene_ptr, PixelJob job, TileQueue queue) {
@@ -92,7 +99,8 @@ using Kernel = void (*)(const SceneView*, PixelJob, TileQueue);
 // The kernel for a feature set and a tree's stack depth.
 template <uint32_t Features>
 Kernel kernel_with_stack(bool lbvh_tree) {
-  return lbvh_tree ? render_bvh<Features, 0, kLbvhStackSize> : render_bvh<Features, 0>;
+  return lbvh_tree ? render_bvh<Features, kMinBlocks, kLbvhStackSize>
+                   : render_bvh<Features, kMinBlocks>;
 }
 
 // The kernel compiled for `set`, one of kSpecialisedFeatureSets (specialised_feature_set
@@ -108,15 +116,15 @@ Kernel kernel_for(uint32_t set, bool lbvh_tree) {
   }
 }
 
-// The occupancy experiment, compiled for the paper benchmark's set only.
+// The occupancy experiment, compiled for the paper benchmark's set over the SAH tree only.
+template <size_t I = 0>
 Kernel min_blocks_kernel(int min_blocks) {
-  switch (min_blocks) {
-    case 6:
-      return render_bvh<kSpheresMirrors, 6>;
-    case 8:
-      return render_bvh<kSpheresMirrors, 8>;
-    default:
-      return nullptr;
+  if constexpr (I == std::size(kExperimentMinBlocks)) {
+    return nullptr;
+  } else {
+    if (min_blocks == kExperimentMinBlocks[I])
+      return render_bvh<kSpheresMirrors, kExperimentMinBlocks[I]>;
+    return min_blocks_kernel<I + 1>(min_blocks);
   }
 }
 
@@ -163,13 +171,18 @@ class CudaBvh final : public CudaRenderer {
     kernel_name_ = describe_kernel(kernel_set_);
     if (gpu_build_) kernel_name_ += " lbvh stack";
     // Experiment knobs (docs/fast-variants.md records what they measured).
-    if (const int min_blocks = env_int("RAYLAB_BVH_MIN_BLOCKS", 0); min_blocks > 0) {
-      if (kernel_set_ != kSpheresMirrors || gpu_build_ || !min_blocks_kernel(min_blocks))
-        throw UnsupportedScene(name_ + ": RAYLAB_BVH_MIN_BLOCKS=" + std::to_string(min_blocks) +
-                               " is compiled for 6 or 8, and the spheres-and-mirrors kernel over"
-                               " the SAH tree only");
-      kernel_ = min_blocks_kernel(min_blocks);
-      kernel_name_ += " min_blocks " + std::to_string(min_blocks);
+    if (const char* knob = std::getenv("RAYLAB_BVH_MIN_BLOCKS"); knob && *knob) {
+      char* end = nullptr;
+      const long min_blocks = std::strtol(knob, &end, 10);
+      if (*end != '\0' || min_blocks != kMinBlocks) {
+        if (*end != '\0' || kernel_set_ != kSpheresMirrors || gpu_build_ ||
+            !min_blocks_kernel(int(min_blocks)))
+          throw UnsupportedScene(name_ + ": RAYLAB_BVH_MIN_BLOCKS=" + knob +
+                                 " is compiled for 0, 1, 4, 6 or 8, and other than 4 for the"
+                                 " spheres-and-mirrors kernel over the SAH tree only");
+        kernel_ = min_blocks_kernel(int(min_blocks));
+        kernel_name_ += " min_blocks " + std::to_string(min_blocks);
+      }
     }
     // Persistent warps by default: on the H200 they took 10.7 and 10.6 ms where static tiles
     // took 11.9 and 13.2 (scripts/bvh-experiments.sh, two runs, 2026-12-13): the static grid's
