@@ -28,6 +28,8 @@ run() {  # label, then environment assignments
   VARIANT=cuda-bvh-general run "general kernel (all features)"
   VARIANT=cuda-bvh-general run "general kernel, static tiles" RAYLAB_BVH_PERSISTENT=0
   run "GPU LBVH instead of SAH" RAYLAB_BVH_BUILDER=lbvh
+  run "4-wide tree, one lane a ray" RAYLAB_BVH_WIDTH=4
+  VARIANT=cuda-bvh-general run "general kernel, 4-wide tree" RAYLAB_BVH_WIDTH=4
   VARIANT=cuda-fixed run "cuda-fixed (paper, same run)"
 } | tee "$out/bvh-experiments.txt"
 if command -v ncu >/dev/null; then

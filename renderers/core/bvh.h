@@ -115,17 +115,38 @@ struct BvhRay {
 
   // Slab test, conservative: true when the widened interval [entry, exit] meets [0, t_limit],
   // with the entry (clamped at 0 it is not) in *t_entry for near-first ordering and culling.
+  // Composed of the three steps below, which a wide traversal runs axis by axis over its
+  // children's boxes (bvh4_lane.h): the same operations in the same order, so the same answer.
   RAYLAB_HD bool hits(const BvhNode& n, T t_limit, T* t_entry) const {
-    T t0 = (T(n.lo.x) - origin.x) * inv_dir.x, t1 = (T(n.hi.x) - origin.x) * inv_dir.x;
-    T tn = t0 < t1 ? t0 : t1, tf = t0 < t1 ? t1 : t0;
-    t0 = (T(n.lo.y) - origin.y) * inv_dir.y;
-    t1 = (T(n.hi.y) - origin.y) * inv_dir.y;
-    tn = (t0 < t1 ? t0 : t1) > tn ? (t0 < t1 ? t0 : t1) : tn;
-    tf = (t0 < t1 ? t1 : t0) < tf ? (t0 < t1 ? t1 : t0) : tf;
-    t0 = (T(n.lo.z) - origin.z) * inv_dir.z;
-    t1 = (T(n.hi.z) - origin.z) * inv_dir.z;
-    tn = (t0 < t1 ? t0 : t1) > tn ? (t0 < t1 ? t0 : t1) : tn;
-    tf = (t0 < t1 ? t1 : t0) < tf ? (t0 < t1 ? t1 : t0) : tf;
+    T tn, tf;
+    first_slab(n.lo.x, n.hi.x, 0, &tn, &tf);
+    next_slab(n.lo.y, n.hi.y, 1, &tn, &tf);
+    next_slab(n.lo.z, n.hi.z, 2, &tn, &tf);
+    return accept(tn, tf, t_limit, t_entry);
+  }
+
+  RAYLAB_HD RAYLAB_INLINE T axis_origin(int axis) const {
+    return axis == 0 ? origin.x : axis == 1 ? origin.y : origin.z;
+  }
+  RAYLAB_HD RAYLAB_INLINE T axis_inverse(int axis) const {
+    return axis == 0 ? inv_dir.x : axis == 1 ? inv_dir.y : inv_dir.z;
+  }
+  // The x slab: the interval [tn, tf] of t between the planes lo and hi.
+  RAYLAB_HD RAYLAB_INLINE void first_slab(float lo, float hi, int axis, T* tn, T* tf) const {
+    const T o = axis_origin(axis), inv = axis_inverse(axis);
+    const T t0 = (T(lo) - o) * inv, t1 = (T(hi) - o) * inv;
+    *tn = t0 < t1 ? t0 : t1;
+    *tf = t0 < t1 ? t1 : t0;
+  }
+  // The y and z slabs: the interval narrowed to theirs.
+  RAYLAB_HD RAYLAB_INLINE void next_slab(float lo, float hi, int axis, T* tn, T* tf) const {
+    const T o = axis_origin(axis), inv = axis_inverse(axis);
+    const T t0 = (T(lo) - o) * inv, t1 = (T(hi) - o) * inv;
+    *tn = (t0 < t1 ? t0 : t1) > *tn ? (t0 < t1 ? t0 : t1) : *tn;
+    *tf = (t0 < t1 ? t1 : t0) < *tf ? (t0 < t1 ? t1 : t0) : *tf;
+  }
+  // The widened interval against [0, t_limit].
+  RAYLAB_HD RAYLAB_INLINE static bool accept(T tn, T tf, T t_limit, T* t_entry) {
     const T atn = math_abs(tn), atf = math_abs(tf);
     const T m = T(kBvhMargin) * (atn > atf ? atn : atf);
     tn -= m;

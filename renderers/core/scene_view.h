@@ -7,6 +7,8 @@
 namespace raylab {
 
 struct BvhNode;  // bvh.h
+template <uint32_t W>
+struct BvhWideNode;  // bvh_wide_node.h
 
 struct SceneView {
   const Vec4f* spheres = nullptr;  // centre xyz, radius w
@@ -35,6 +37,10 @@ struct SceneView {
   const BvhNode* bvh_nodes = nullptr;
   const uint32_t* bvh_prims = nullptr;  // primitive ids of the leaves, as in intersect.h
   uint32_t bvh_node_count = 0;
+  // The same tree collapsed to four children a node (bvh_wide_node.h), over the same primitive
+  // list, for Bvh4LaneAccelT (bvh4_lane.h); null and 0 where there is none.
+  const BvhWideNode<4>* bvh4_nodes = nullptr;
+  uint32_t bvh4_node_count = 0;
 
   // A host-only structure, for Accel policies that run on the CPU through a library
   // (EmbreeAccel, renderers/cpu/embree_accel.h: an RTCScene). Opaque here, null elsewhere;

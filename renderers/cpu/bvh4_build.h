@@ -7,7 +7,7 @@
 #include <cstdint>
 #include <vector>
 
-#include "renderers/cpu/bvh4.h"
+#include "renderers/core/bvh_wide_node.h"
 #include "renderers/scene/bvh_build.h"
 
 namespace raylab {

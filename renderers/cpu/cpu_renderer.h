@@ -18,6 +18,7 @@
 #include "profiling/nvtx.h"
 #include "renderers/core/bvh.h"
 #include "renderers/core/tracer.h"
+#include "renderers/cpu/bvh4.h"
 #include "renderers/cpu/bvh4_build.h"
 #include "renderers/renderer.h"
 #include "renderers/scene/bvh_build.h"

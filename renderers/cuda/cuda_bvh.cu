@@ -7,6 +7,8 @@
 //   - no ray tree and no recursion: each ray carries the product of the weights on its path
 //     (Tracer::trace_weighted), so a path without refraction needs no stack at all;
 //   - one warp shades an 8 x 4 tile of pixels, so its 32 camera rays are neighbours;
+//   - an experiment (RAYLAB_BVH_WIDTH=4): the SAH tree collapsed to four children a node and
+//     traversed one lane a ray (bvh4_lane.h), for about half the steps;
 //   - kernels compiled for feature sets (features.h): the scene's features pick, at run time,
 //     the smallest compiled set that covers them, so a spheres-only scene runs no triangle code
 //     and a scene without transparent materials no refraction code. cuda-bvh-general always
@@ -18,6 +20,8 @@
 
 #include "profiling/nvtx.h"
 #include "renderers/core/bvh.h"
+#include "renderers/core/bvh4_lane.h"
+#include "renderers/cpu/bvh4_build.h"
 #include "renderers/cuda/lbvh_build.h"
 #include "renderers/cuda/paper_kernels.cuh"
 #include "renderers/registry.h"
@@ -44,16 +48,15 @@ struct TileQueue {
   uint32_t tiles_x = 0, tile_count = 0;
 };
 
-template <uint32_t Features, uint32_t StackSize>
+template <uint32_t Features, typename Accel>
 __device__ __forceinline__ void render_tile(const SceneView& scene, const PixelJob& job,
                                             uint32_t tile_x, uint32_t tile_y, uint32_t lane) {
   const uint32_t x = tile_x * kTileW + lane % kTileW;
   const uint32_t y = tile_y * kTileH + lane / kTileW;
   uint64_t rays = 0;
   if (x < job.width && y < job.height) {
-    const Vec3f c =
-        render_pixel<Fp32, BvhAccelT<Features, StackSize>, Features, PathWalk::Weighted>(
-            scene, job.width, job.height, x, y, job.spp, job.max_depth, job.seed, &rays);
+    const Vec3f c = render_pixel<Fp32, Accel, Features, PathWalk::Weighted>(
+        scene, job.width, job.height, x, y, job.spp, job.max_depth, job.seed, &rays);
     job.framebuffer[size_t(y) * job.width + x] = {c.x, c.y, c.z};
   }
   // One atomic per warp instead of per thread.
@@ -72,17 +75,17 @@ __device__ __forceinline__ void render_tile(const SceneView& scene, const PixelJ
 constexpr int kMinBlocks = 4;
 constexpr int kExperimentMinBlocks[] = {0, 1, 6, 8};
 
-// StackSize: the traversal stack, at least the tree's depth: kBvhStackSize for the SAH
+// Accel: the traversal. BvhAccelT's stack is at least the tree's depth: kBvhStackSize for the SAH
 // builder's trees, kLbvhStackSize for the GPU LBVH's. Each tree gets the kernel with its own, as
 // the per-thread stack frame lives in local memory (ptxas -v, sm_90: 256 B more with the LBVH's).
-template <uint32_t Features, int MinBlocks, uint32_t StackSize = kBvhStackSize>
+// Bvh4LaneAccelT: the 4-wide tree's traversal (the width experiment).
+template <uint32_t Features, int MinBlocks, typename Accel = BvhAccelT<Features, kBvhStackSize>>
 __global__ void __launch_bounds__(32 * kWarpsPerBlock, MinBlocks)
     render_bvh(const SceneView* scene_ptr, PixelJob job, TileQueue queue) {
   const SceneView& scene = *scene_ptr;
   const uint32_t lane = threadIdx.x, warp = threadIdx.y;
   if (!queue.next) {
-    render_tile<Features, StackSize>(scene, job, blockIdx.x, blockIdx.y * kWarpsPerBlock + warp,
-                                     lane);
+    render_tile<Features, Accel>(scene, job, blockIdx.x, blockIdx.y * kWarpsPerBlock + warp, lane);
     return;
   }
   for (;;) {
@@ -90,7 +93,7 @@ __global__ void __launch_bounds__(32 * kWarpsPerBlock, MinBlocks)
     if (lane == 0) tile = atomicAdd(queue.next, 1u);
     tile = __shfl_sync(0xffffffffu, tile, 0);
     if (tile >= queue.tile_count) return;
-    render_tile<Features, StackSize>(scene, job, tile % queue.tiles_x, tile / queue.tiles_x, lane);
+    render_tile<Features, Accel>(scene, job, tile % queue.tiles_x, tile / queue.tiles_x, lane);
   }
 }
 
@@ -99,8 +102,18 @@ using Kernel = void (*)(const SceneView*, PixelJob, TileQueue);
 // The kernel for a feature set and a tree's stack depth.
 template <uint32_t Features>
 Kernel kernel_with_stack(bool lbvh_tree) {
-  return lbvh_tree ? render_bvh<Features, kMinBlocks, kLbvhStackSize>
+  return lbvh_tree ? render_bvh<Features, kMinBlocks, BvhAccelT<Features, kLbvhStackSize>>
                    : render_bvh<Features, kMinBlocks>;
+}
+
+// The width experiment's kernels: the paper benchmark's set and the all-features one, over the
+// SAH tree collapsed to four children a node.
+Kernel wide_kernel(uint32_t set) {
+  if (set == kSpheresMirrors)
+    return render_bvh<kSpheresMirrors, kMinBlocks, Bvh4LaneAccelT<kSpheresMirrors>>;
+  if (set == kAllFeatures)
+    return render_bvh<kAllFeatures, kMinBlocks, Bvh4LaneAccelT<kAllFeatures>>;
+  return nullptr;
 }
 
 // The kernel compiled for `set`, one of kSpecialisedFeatureSets (specialised_feature_set
@@ -164,22 +177,43 @@ class CudaBvh final : public CudaRenderer {
       prims_.upload(bvh_.prims);
       attach_bvh(view, {nodes_.get(), prims_.get(), uint32_t(bvh_.nodes.size())});
     }
+    tree_width_ = env_int("RAYLAB_BVH_WIDTH", 2);
+    if (tree_width_ != 2 && tree_width_ != 4)
+      throw UnsupportedScene(name_ + ": RAYLAB_BVH_WIDTH is 2 or 4, not " +
+                             std::to_string(tree_width_));
+    wide_ = {};
+    if (tree_width_ == 4 && !gpu_build_) {
+      // The collapse keeps the binary tree's primitive list, so the leaves index prims_.
+      NvtxRange collapse("bvh collapse to 4 wide");
+      wide_ = collapse_bvh4(bvh_);
+      nodes4_.upload(wide_.nodes);
+      view.bvh4_nodes = nodes4_.get();
+      view.bvh4_node_count = uint32_t(wide_.nodes.size());
+    }
     view_.upload(std::vector<SceneView>{view});
 
     kernel_set_ = specialise_ ? specialised_feature_set(scene.features()) : kAllFeatures;
     kernel_ = kernel_for(kernel_set_, gpu_build_);
     kernel_name_ = describe_kernel(kernel_set_);
     if (gpu_build_) kernel_name_ += " lbvh stack";
+    if (tree_width_ == 4) {
+      if (gpu_build_ || !wide_kernel(kernel_set_))
+        throw UnsupportedScene(name_ +
+                               ": RAYLAB_BVH_WIDTH=4 is compiled for the spheres-and-mirrors and "
+                               "the all-features kernels over the SAH tree only");
+      kernel_ = wide_kernel(kernel_set_);
+      kernel_name_ += " 4-wide";
+    }
     // Experiment knobs (docs/fast-variants.md records what they measured).
     if (const char* knob = std::getenv("RAYLAB_BVH_MIN_BLOCKS"); knob && *knob) {
       char* end = nullptr;
       const long min_blocks = std::strtol(knob, &end, 10);
       if (*end != '\0' || min_blocks != kMinBlocks) {
-        if (*end != '\0' || kernel_set_ != kSpheresMirrors || gpu_build_ ||
+        if (*end != '\0' || kernel_set_ != kSpheresMirrors || gpu_build_ || tree_width_ != 2 ||
             !min_blocks_kernel(int(min_blocks)))
           throw UnsupportedScene(name_ + ": RAYLAB_BVH_MIN_BLOCKS=" + knob +
                                  " is compiled for 0, 1, 4, 6 or 8, and other than 4 for the"
-                                 " spheres-and-mirrors kernel over the SAH tree only");
+                                 " spheres-and-mirrors kernel over the binary SAH tree only");
         kernel_ = min_blocks_kernel(int(min_blocks));
         kernel_name_ += " min_blocks " + std::to_string(min_blocks);
       }
@@ -230,6 +264,11 @@ class CudaBvh final : public CudaRenderer {
       stats.accel_build_ms = lbvh_.build_ms;
       stats.accel_nodes = lbvh_.node_count;
       stats.accel_bytes = lbvh_.nodes.bytes() + lbvh_.prims.bytes();
+    } else if (tree_width_ == 4) {
+      stats.accel = "sah-cpu-4wide";
+      stats.accel_build_ms = bvh_.build_ms + wide_.collapse_ms;
+      stats.accel_nodes = wide_.nodes.size();
+      stats.accel_bytes = nodes4_.bytes() + prims_.bytes();
     } else {
       stats.accel = "sah-cpu";
       stats.accel_build_ms = bvh_.build_ms;
@@ -246,6 +285,9 @@ class CudaBvh final : public CudaRenderer {
   Bvh bvh_;
   DeviceBuffer<BvhNode> nodes_;
   DeviceBuffer<uint32_t> prims_;
+  int tree_width_ = 2;  // RAYLAB_BVH_WIDTH: 4 traverses wide_, uploaded as nodes4_
+  Bvh4 wide_;
+  DeviceBuffer<Bvh4Node> nodes4_;
   DeviceBuffer<SceneView> view_;  // the scene with its BVH, read through a pointer (cuda_fixed.cu)
   Kernel kernel_ = nullptr;
   uint32_t kernel_set_ = kAllFeatures;

@@ -1,11 +1,17 @@
 // The two ways cuda-bvh departs from the recursive tracer, checked on the host where CI runs them:
 //   - the weighted iterative walk (Tracer::trace_weighted) gives the recursive trace's colour up
 //     to float reassociation, shoots the same rays, and draws the same random numbers;
-//   - a tracer compiled for a scene's feature set gives the general tracer's image.
+//   - a tracer compiled for a scene's feature set gives the general tracer's image;
+//   - the 4-wide tree traversed one lane a ray (Bvh4LaneAccel, RAYLAB_BVH_WIDTH=4) gives the
+//     binary tree's image, bit for bit.
 #include <gtest/gtest.h>
 
+#include <type_traits>
+
 #include "renderers/core/bvh.h"
+#include "renderers/core/bvh4_lane.h"
 #include "renderers/core/tracer.h"
+#include "renderers/cpu/bvh4_build.h"
 #include "renderers/scene/bvh_build.h"
 #include "renderers/scene/generator.h"
 #include "tests/support/render_helpers.h"
@@ -16,19 +22,24 @@ namespace {
 using testing::images_agree;
 using testing::scene_path;
 
-template <uint32_t Features, PathWalk Walk>
+// Accel: BvhAccelT over the binary tree, or with `wide`, Bvh4LaneAccelT over its collapse.
+template <uint32_t Features, PathWalk Walk, bool Wide = false>
 Image render_on_host(const Scene& scene, uint32_t width, uint32_t height, uint32_t spp,
                      uint32_t depth, uint64_t* rays) {
+  using Accel = std::conditional_t<Wide, Bvh4LaneAccelT<Features>, BvhAccelT<Features>>;
   const Bvh bvh = build_bvh(scene);
   SceneView view = scene.view();
   attach_bvh(view, bvh.view());
+  const Bvh4 wide = Wide ? collapse_bvh4(bvh) : Bvh4{};
+  view.bvh4_nodes = wide.nodes.data();
+  view.bvh4_node_count = uint32_t(wide.nodes.size());
   Image image;
   image.resize(width, height);
   *rays = 0;
   for (uint32_t y = 0; y < height; ++y)
     for (uint32_t x = 0; x < width; ++x) {
-      const Vec3f c = render_pixel<Fp32, BvhAccelT<Features>, Features, Walk>(
-          view, width, height, x, y, spp, depth, 5, rays);
+      const Vec3f c =
+          render_pixel<Fp32, Accel, Features, Walk>(view, width, height, x, y, spp, depth, 5, rays);
       image.pixels[size_t(y) * width + x] = c;
     }
   return image;
@@ -56,6 +67,23 @@ TEST_P(PathWalk_, WeightedWalkMatchesRecursionRayForRay) {
   EXPECT_EQ(rays_weighted, rays_recursive);
   // Reassociation only: far tighter than the agreement between variants.
   EXPECT_TRUE(images_agree(weighted, recursive, {1e-6, 0.0}));
+}
+
+TEST_P(PathWalk_, FourWideTreeDrawsTheBinaryTreesImageBitForBit) {
+  const Scene scene = load(GetParam());
+  uint64_t rays_binary = 0, rays_wide = 0;
+  const Image binary = render_on_host<kAllFeatures, PathWalk::Weighted>(
+      scene, 64, 36, 2, GetParam().depth, &rays_binary);
+  const Image wide = render_on_host<kAllFeatures, PathWalk::Weighted, true>(
+      scene, 64, 36, 2, GetParam().depth, &rays_wide);
+  EXPECT_EQ(rays_wide, rays_binary);
+  ASSERT_EQ(wide.pixels.size(), binary.pixels.size());
+  size_t differing = 0;
+  for (size_t i = 0; i < wide.pixels.size(); ++i) {
+    const Vec3f a = wide.pixels[i], b = binary.pixels[i];
+    differing += (a.x != b.x || a.y != b.y || a.z != b.z) ? 1 : 0;
+  }
+  EXPECT_EQ(differing, 0u);
 }
 
 INSTANTIATE_TEST_SUITE_P(Scenes, PathWalk_,

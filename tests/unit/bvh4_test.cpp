@@ -12,6 +12,8 @@
 #include <stdexcept>
 #include <vector>
 
+#include "renderers/core/bvh4_lane.h"
+#include "renderers/cpu/bvh4.h"
 #include "renderers/cpu/bvh4_build.h"
 #include "renderers/scene/generator.h"
 #include "tests/support/bvh_checks.h"
@@ -27,6 +29,16 @@ using testing::random_scene;
 SceneView view_with(const Scene& scene, const Bvh4View& tree) {
   SceneView view = scene.view();
   view.host_accel = &tree;
+  return view;
+}
+
+// The view Bvh4LaneAccel (the GPU's traversal of the 4-wide tree) reads: the binary tree's
+// primitive list, which the collapse keeps, and the 4-wide nodes.
+SceneView lane_view(const Scene& scene, const Bvh& binary, const Bvh4& tree) {
+  SceneView view = scene.view();
+  attach_bvh(view, binary.view());
+  view.bvh4_nodes = tree.nodes.data();
+  view.bvh4_node_count = uint32_t(tree.nodes.size());
   return view;
 }
 
@@ -135,6 +147,13 @@ void compare(const Scene& scene, uint32_t rays, uint32_t seed, Counts<P>* counts
     Bvh4View v = tree.view();
     ASSERT_EQ(v.nodes8 != nullptr, eight);
     testing::compare_accel_on_view<P, Bvh4Accel>(scene, view_with(scene, v), rays, seed, counts);
+    if (!eight) {
+      SCOPED_TRACE("4-wide, one lane a ray (Bvh4LaneAccel)");
+      Counts<P> lane;
+      testing::compare_accel_on_view<P, Bvh4LaneAccel>(scene, lane_view(scene, binary, tree), rays,
+                                                       seed, &lane);
+      EXPECT_EQ(lane.rays > 0, !tree.nodes.empty());  // it ran, over the wide tree
+    }
   }
 }
 
@@ -411,6 +430,7 @@ void hard_rays(const Scene& scene, const Bvh& binary, bool eight) {
   check_invariants(scene, binary, tree);
   const Bvh4View v = tree.view();
   const SceneView view = view_with(scene, v);
+  const SceneView lane = lane_view(scene, binary, tree);
   const SceneView brute = scene.view();
   std::mt19937 rng(23);
   std::uniform_real_distribution<float> u(-1, 1);
@@ -423,10 +443,16 @@ void hard_rays(const Scene& scene, const Bvh& binary, bool eight) {
     const Hit<float> got = Bvh4Accel::closest<Fp32>(view, ray, 3.0e38f);
     ASSERT_EQ(got.prim, want.prim) << kind << " ray " << i;
     ASSERT_EQ(got.t, want.t) << kind << " ray " << i;
+    const Hit<float> got_lane = Bvh4LaneAccel::closest<Fp32>(lane, ray, 3.0e38f);
+    ASSERT_EQ(got_lane.prim, want.prim) << kind << " ray " << i << " (one lane a ray)";
+    ASSERT_EQ(got_lane.t, want.t) << kind << " ray " << i << " (one lane a ray)";
     for (const float f : {0.5f, 1.0f, 1.0001f}) {
       const float t = want.found() ? want.t * f : 50.0f * f;
-      ASSERT_EQ(Bvh4Accel::occluded<Fp32>(view, ray, t), BruteForce::occluded<Fp32>(brute, ray, t))
+      const bool occluded = BruteForce::occluded<Fp32>(brute, ray, t);
+      ASSERT_EQ(Bvh4Accel::occluded<Fp32>(view, ray, t), occluded)
           << kind << " ray " << i << " up to " << t;
+      ASSERT_EQ(Bvh4LaneAccel::occluded<Fp32>(lane, ray, t), occluded)
+          << kind << " ray " << i << " up to " << t << " (one lane a ray)";
     }
     ++rays;
     if (want.found()) ++hits;
