@@ -15,6 +15,9 @@
 #   sweep-spheres    sweep-spheres.json for cuda-bvh (build time and scaling targets)
 #   profile-bvh      raylab profile --metrics all on cuda-bvh, the paper's workload
 #   bvh-experiments  scripts/bvh-experiments.sh
+#   specialisation   experiments/specs/specialisation.json, cuda-bvh's chosen kernel against the
+#                    all-features one on every shipped scene, and reports/specialisation.py's
+#                    verdict (non-zero when specialising loses anywhere)
 #   sass-stats       scripts/sass-stats.sh: each cuda-bvh kernel's instructions, branches,
 #                    reconvergence markers, local loads and stores, registers
 #   source-tests     build, then the source profiler's GPU tests (calibration kernel, the
@@ -185,6 +188,10 @@ SPEC
     sweep-spp-paper) ensure_raylab "$dir" || return 1
       "$bin" run experiments/specs/sweep-spp-paper.json -o "$dir/sweep-spp-paper.json" --force &&
         "$bin" report "$dir/sweep-spp-paper.json" -o "$dir/report" --format md,csv ;;
+    specialisation) ensure_raylab "$dir" || return 1
+      "$bin" run experiments/specs/specialisation.json -o "$dir/specialisation.json" --force &&
+        /usr/bin/python3 reports/specialisation.py "$dir/specialisation.json" \
+          --markdown "$dir/specialisation.md" ;;
     *) echo "device-session: unknown step '$name'"; return 2 ;;
   esac
 }

@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <cstdlib>
+#include <utility>
 
 #include "renderers/scene/generator.h"
 #include "tests/support/gpu.h"
@@ -178,6 +179,58 @@ TEST(CudaBvh, PersistentAndStaticTilesDrawTheSameImage) {
   const RenderStats rb = tiles->render(b);
   EXPECT_EQ(testing::bit_differences(a, b), 0u);
   EXPECT_EQ(ra.rays, rb.rays);
+}
+
+// The 4-wide tree (RAYLAB_BVH_WIDTH=4) finds the binary tree's hits exactly (bvh4_lane.h), so
+// it draws the binary tree's image bit for bit with the same rays, in the specialised kernel
+// and in the general one; the occupancy knob's kernels likewise. A width or a knob a scene's
+// kernel was not compiled for is refused, naming it.
+TEST(CudaBvh, FourWideTreeAndRegisterBudgetsDrawTheBinaryTreesImage) {
+  RAYLAB_SKIP_WITHOUT_GPU();
+  for (const char* variant : {"cuda-bvh", "cuda-bvh-general"}) {
+    SCOPED_TRACE(variant);
+    const Scene scene = load("benchmark");
+    const RenderSettings s = small_settings(100, 60, 2, 5);
+    auto binary = Registry::instance().get(variant).create();
+    binary->prepare(scene, s);
+    Image a;
+    const RenderStats ra = binary->render(a);
+    setenv("RAYLAB_BVH_WIDTH", "4", 1);
+    auto wide = Registry::instance().get(variant).create();
+    wide->prepare(scene, s);
+    unsetenv("RAYLAB_BVH_WIDTH");
+    EXPECT_EQ(wide->prepare_stats().accel, "sah-cpu-4wide");
+    EXPECT_NE(wide->prepare_stats().kernel.find("4-wide"), std::string::npos);
+    Image b;
+    const RenderStats rb = wide->render(b);
+    EXPECT_EQ(testing::bit_differences(a, b), 0u);
+    EXPECT_EQ(ra.rays, rb.rays);
+    if (std::string(variant) != "cuda-bvh") continue;
+    for (const char* blocks : {"0", "1", "6", "8"}) {
+      SCOPED_TRACE(blocks);
+      setenv("RAYLAB_BVH_MIN_BLOCKS", blocks, 1);
+      auto budget = Registry::instance().get(variant).create();
+      budget->prepare(scene, s);
+      unsetenv("RAYLAB_BVH_MIN_BLOCKS");
+      Image c;
+      budget->render(c);
+      EXPECT_EQ(testing::bit_differences(a, c), 0u);
+    }
+  }
+  const Scene glass = load_scene_file(scene_path("hard/glass-sphere.json"));
+  for (const auto& [knob, value] :
+       {std::pair{"RAYLAB_BVH_WIDTH", "3"}, std::pair{"RAYLAB_BVH_MIN_BLOCKS", "5"},
+        std::pair{"RAYLAB_BVH_MIN_BLOCKS", "four"}}) {
+    setenv(knob, value, 1);
+    auto r = Registry::instance().get("cuda-bvh").create();
+    try {
+      r->prepare(glass, small_settings(16, 16, 1, 3));
+      ADD_FAILURE() << knob << "=" << value << " was accepted";
+    } catch (const UnsupportedScene& e) {
+      EXPECT_NE(std::string(e.what()).find(knob), std::string::npos) << e.what();
+    }
+    unsetenv(knob);
+  }
 }
 
 TEST(CudaVariants, IterativeRefusesDepthItWasNotCompiledFor) {
