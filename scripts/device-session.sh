@@ -15,6 +15,9 @@
 #   sweep-spheres    sweep-spheres.json for cuda-bvh (build time and scaling targets)
 #   profile-bvh      raylab profile --metrics all on cuda-bvh, the paper's workload
 #   bvh-experiments  scripts/bvh-experiments.sh
+#   lbvh-leaves      sweep-spheres.json's cuda-bvh points at 1,000, 316,228 and 1,000,000 spheres
+#                    with the GPU LBVH's leaves of LEAVES (1 4 2 8) primitives
+#                    (RAYLAB_LBVH_LEAF_SIZE): the 1,000,000-in-3x target
 #   specialisation   experiments/specs/specialisation.json, cuda-bvh's chosen kernel against the
 #                    all-features one on every shipped scene, and reports/specialisation.py's
 #                    verdict (non-zero when specialising loses anywhere)
@@ -188,6 +191,14 @@ SPEC
     sweep-spp-paper) ensure_raylab "$dir" || return 1
       "$bin" run experiments/specs/sweep-spp-paper.json -o "$dir/sweep-spp-paper.json" --force &&
         "$bin" report "$dir/sweep-spp-paper.json" -o "$dir/report" --format md,csv ;;
+    lbvh-leaves) ensure_raylab "$dir" || return 1
+      for leaf in ${LEAVES:-1 4 2 8}; do
+        RAYLAB_LBVH_LEAF_SIZE=$leaf "$bin" run experiments/specs/sweep-spheres.json \
+          --only 'spheres=1000;variant=cuda-bvh;*' --only 'spheres=316228;variant=cuda-bvh;*' \
+          --only 'spheres=1000000;variant=cuda-bvh;*' -o "$dir/sweep-spheres-leaf$leaf.json" \
+          --force >"$dir/leaf$leaf.log" 2>&1 || return 1
+        grep -h '' "$dir/leaf$leaf.log" | tail -4
+      done ;;
     specialisation) ensure_raylab "$dir" || return 1
       "$bin" run experiments/specs/specialisation.json -o "$dir/specialisation.json" --force &&
         /usr/bin/python3 reports/specialisation.py "$dir/specialisation.json" \

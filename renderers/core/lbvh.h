@@ -25,9 +25,13 @@
 // Duplicate codes: the key is the code with the sorted position appended (Karras section 4), so
 // identical centroids still give distinct keys and a tree of depth about log2 of their count.
 //
-// Leaves hold one primitive. A radix tree over 31 + 32 key bits can be deeper than the
-// traversal stack (kBvhMaxDepth); the CPU driver then makes each internal node at that depth a
-// leaf over its whole range (its descendants become unreachable) and compacts the node array.
+// Leaves hold one primitive, or with max_leaf > 1 (lbvh_leaf_over_small_range, after the boxes)
+// up to max_leaf: each internal node whose range is that small becomes a leaf over it, as the
+// SAH build's leaves hold up to 4, for fewer steps and a smaller part of the tree in the cache.
+// Its descendants stay in the array, unreachable. A radix tree over 31 + 32 key bits can be deeper
+// than the traversal stack (kBvhMaxDepth); the CPU driver then makes each internal node at that
+// depth a leaf over its whole range (its descendants become unreachable) and compacts the node
+// array.
 #pragma once
 
 #include <cstdint>
@@ -186,6 +190,19 @@ RAYLAB_HD RAYLAB_INLINE void lbvh_write_node(uint32_t node, const LbvhRange& r,
     nodes[right].first = r.split + 1;
     nodes[right].count = 1;
   }
+}
+
+// After lbvh_refit_upwards: internal node `node` (range r) becomes a leaf over its whole sorted
+// range when that holds at most max_leaf primitives (the primitives of a subtree are contiguous
+// in sorted order). Its box, the union of its range's boxes, stays. Every internal node may run
+// it at once: each writes its own slot only, and a descendant made a leaf is never reached.
+RAYLAB_HD RAYLAB_INLINE void lbvh_leaf_over_small_range(uint32_t node, const LbvhRange& r,
+                                                        uint32_t max_leaf, BvhNode* nodes) {
+  const uint32_t size = r.last - r.first + 1;
+  if (size > max_leaf) return;
+  BvhNode& leaf = nodes[lbvh_slot(node, r)];
+  leaf.first = r.first;
+  leaf.count = size;
 }
 
 // Serial memory operations for lbvh_refit_upwards. A GPU caller passes its own with the same two

@@ -165,7 +165,13 @@ class CudaBvh final : public CudaRenderer {
     gpu_build_ = choice == "lbvh" || (choice == "auto" && prims >= kLbvhFrom);
     SceneView view = scene_.view();
     if (gpu_build_) {
-      build_lbvh_on_gpu(scene_.view(), &lbvh_);
+      // RAYLAB_LBVH_LEAF_SIZE: primitives a leaf may hold (lbvh.h), an experiment knob.
+      const int leaf = env_int("RAYLAB_LBVH_LEAF_SIZE", 1);
+      if (leaf < 1 || leaf > int(kLbvhMaxLeafSize))
+        throw UnsupportedScene(name_ + ": RAYLAB_LBVH_LEAF_SIZE is 1 to " +
+                               std::to_string(kLbvhMaxLeafSize) + ", not " + std::to_string(leaf));
+      lbvh_leaf_ = uint32_t(leaf);
+      build_lbvh_on_gpu(scene_.view(), &lbvh_, lbvh_leaf_);
       attach_bvh(view, lbvh_.view());
     } else {
       {
@@ -196,6 +202,7 @@ class CudaBvh final : public CudaRenderer {
     kernel_ = kernel_for(kernel_set_, gpu_build_);
     kernel_name_ = describe_kernel(kernel_set_);
     if (gpu_build_) kernel_name_ += " lbvh stack";
+    if (gpu_build_ && lbvh_leaf_ > 1) kernel_name_ += " leaves " + std::to_string(lbvh_leaf_);
     if (tree_width_ == 4) {
       if (gpu_build_ || !wide_kernel(kernel_set_))
         throw UnsupportedScene(name_ +
@@ -282,6 +289,7 @@ class CudaBvh final : public CudaRenderer {
   const bool specialise_;
   bool gpu_build_ = false;
   DeviceBvh lbvh_;
+  uint32_t lbvh_leaf_ = 1;
   Bvh bvh_;
   DeviceBuffer<BvhNode> nodes_;
   DeviceBuffer<uint32_t> prims_;

@@ -9,9 +9,14 @@
 //   4. one thread per internal node: lbvh_internal_node + lbvh_write_node;
 //   5. one thread per node slot that is a leaf: lbvh_refit_upwards, with an atomic counter per
 //      node.
+//   6. with leaves of more than one primitive, one thread per internal node:
+//      lbvh_leaf_over_small_range.
 // Unlike the host driver it does not cut the tree at kBvhMaxDepth: cuda-bvh traverses with a
 // stack of kLbvhStackSize, deeper than any radix tree over 62 key bits.
 #include <cub/device/device_radix_sort.cuh>
+
+#include <stdexcept>
+#include <string>
 
 #include "profiling/nvtx.h"
 #include "renderers/core/bvh_box.h"
@@ -150,6 +155,12 @@ __global__ void refit(uint32_t slots, BvhNode* nodes, const uint32_t* parents, u
   lbvh_refit_upwards(slot, nodes, parents, counters, LbvhDeviceSync{});
 }
 
+__global__ void small_leaves(const uint32_t* codes, uint32_t n, uint32_t max_leaf, BvhNode* nodes) {
+  const uint32_t i = blockIdx.x * blockDim.x + threadIdx.x;
+  if (i >= n - 1) return;
+  lbvh_leaf_over_small_range(i, lbvh_internal_node(codes, n, i), max_leaf, nodes);
+}
+
 __global__ void single_leaf(const Vec3f* box_lo, const Vec3f* box_hi, BvhNode* nodes) {
   BvhNode leaf;
   leaf.lo = box_lo[0];
@@ -161,8 +172,12 @@ __global__ void single_leaf(const Vec3f* box_lo, const Vec3f* box_hi, BvhNode* n
 
 }  // namespace
 
-void build_lbvh_on_gpu(const SceneView& scene, DeviceBvh* out) {
+void build_lbvh_on_gpu(const SceneView& scene, DeviceBvh* out, uint32_t max_leaf) {
   NvtxRange range("lbvh build (gpu)");
+  if (max_leaf < 1 || max_leaf > kLbvhMaxLeafSize)
+    throw std::invalid_argument("build_lbvh_on_gpu: leaves of 1 to " +
+                                std::to_string(kLbvhMaxLeafSize) + " primitives, not " +
+                                std::to_string(max_leaf));
   const uint32_t n = scene.sphere_count + scene.triangle_count;
   out->node_count = n == 0 ? 0 : 2 * n - 1;
   out->build_ms = 0;
@@ -211,6 +226,11 @@ void build_lbvh_on_gpu(const SceneView& scene, DeviceBvh* out) {
     refit<<<blocks_for(out->node_count), kThreads>>>(out->node_count, out->nodes.get(),
                                                      parents.get(), counters.get());
     RAYLAB_CUDA_CHECK_LAUNCH("lbvh refit");
+    if (max_leaf > 1) {
+      small_leaves<<<blocks_for(n - 1), kThreads>>>(codes_sorted.get(), n, max_leaf,
+                                                    out->nodes.get());
+      RAYLAB_CUDA_CHECK_LAUNCH("lbvh small_leaves");
+    }
   }
   RAYLAB_CUDA_CHECK(cudaEventRecord(stop));
   RAYLAB_CUDA_CHECK(cudaEventSynchronize(stop));

@@ -12,7 +12,7 @@
 namespace raylab {
 
 struct DeviceBvh {
-  DeviceBuffer<BvhNode> nodes;  // 2n - 1 for n primitives; node 0 is the root
+  DeviceBuffer<BvhNode> nodes;  // 2n - 1 for n primitives, fewer reachable with larger leaves
   DeviceBuffer<uint32_t> prims;
   uint32_t node_count = 0;
   // The build on the GPU by CUDA events: boxes, Morton codes, sort, hierarchy, bounds. The
@@ -21,7 +21,11 @@ struct DeviceBvh {
   BvhView view() const { return {nodes.get(), prims.get(), node_count}; }
 };
 
+// The most primitives a leaf may hold (lbvh.h, lbvh_leaf_over_small_range): 1 is Karras's tree.
+constexpr uint32_t kLbvhMaxLeafSize = 8;
+
 // `scene` points at device arrays (DeviceScene::view()). Synchronous: returns when built.
-void build_lbvh_on_gpu(const SceneView& scene, DeviceBvh* out);
+// max_leaf: 1 to kLbvhMaxLeafSize primitives a leaf.
+void build_lbvh_on_gpu(const SceneView& scene, DeviceBvh* out, uint32_t max_leaf = 1);
 
 }  // namespace raylab

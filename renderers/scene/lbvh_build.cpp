@@ -4,6 +4,7 @@
 #include <chrono>
 #include <cmath>
 #include <limits>
+#include <stdexcept>
 #include <utility>
 #include <vector>
 
@@ -40,9 +41,72 @@ void measure(const std::vector<BvhNode>& nodes, uint32_t* depth, uint32_t* leave
   }
 }
 
+// The nodes reachable from the root, copied depth-first into a new array, each pair of
+// siblings adjacent: what is left once internal nodes were made leaves.
+void compact_reachable(std::vector<BvhNode>* nodes) {
+  std::vector<BvhNode> out;
+  out.reserve(nodes->size());
+  out.push_back((*nodes)[0]);
+  std::vector<std::pair<uint32_t, uint32_t>> copy{{0, 0}};  // (old slot, new slot)
+  while (!copy.empty()) {
+    const auto [from, to] = copy.back();
+    copy.pop_back();
+    if (out[to].count > 0) continue;
+    const uint32_t child = (*nodes)[from].first, at = uint32_t(out.size());
+    out.push_back((*nodes)[child]);
+    out.push_back((*nodes)[child + 1]);
+    out[to].first = at;
+    copy.push_back({child, at});
+    copy.push_back({child + 1, at + 1});
+  }
+  out.shrink_to_fit();
+  *nodes = std::move(out);
+}
+
+// Each internal node whose subtree holds at most max_leaf primitives becomes a leaf over them,
+// the highest first: the tree lbvh_leaf_over_small_range makes on the GPU (run on every internal
+// node, it makes the same nodes leaves; those below them are unreachable either way). Here the
+// ranges come from the tree itself, so the depth limit's compacted tree takes it too.
+void leaves_over_small_ranges(uint32_t max_leaf, std::vector<BvhNode>* nodes) {
+  std::vector<BvhNode>& tree = *nodes;
+  // Each node's sorted range [first, end), children before parents: an explicit post-order.
+  std::vector<uint32_t> first(tree.size()), end(tree.size());
+  std::vector<std::pair<uint32_t, bool>> stack{{0, false}};  // (node, children done)
+  while (!stack.empty()) {
+    const auto [node, done] = stack.back();
+    stack.pop_back();
+    const BvhNode& n = tree[node];
+    if (n.count > 0) {
+      first[node] = n.first;
+      end[node] = n.first + n.count;
+    } else if (done) {
+      first[node] = first[n.first];
+      end[node] = end[n.first + 1];
+    } else {
+      stack.push_back({node, true});
+      stack.push_back({n.first, false});
+      stack.push_back({n.first + 1, false});
+    }
+  }
+  std::vector<uint32_t> visit{0};
+  while (!visit.empty()) {
+    const uint32_t node = visit.back();
+    visit.pop_back();
+    BvhNode& n = tree[node];
+    if (n.count > 0) continue;
+    if (end[node] - first[node] <= max_leaf) {
+      n.first = first[node];
+      n.count = end[node] - first[node];
+      continue;
+    }
+    visit.push_back(n.first);
+    visit.push_back(n.first + 1);
+  }
+}
+
 // Every internal node at depth kBvhMaxDepth becomes a leaf over its whole sorted range (the
-// prims of a subtree are contiguous), then the reachable nodes are copied depth-first into a
-// new array, each pair of siblings adjacent. Returns the number of nodes collapsed.
+// prims of a subtree are contiguous), then the reachable nodes are compacted. Returns the
+// number of nodes collapsed. `nodes` is still in Karras's slots (no compaction before).
 uint32_t limit_depth(const std::vector<uint32_t>& codes, std::vector<BvhNode>* nodes) {
   const uint32_t n = uint32_t(codes.size());
   uint32_t collapsed = 0;
@@ -63,29 +127,14 @@ uint32_t limit_depth(const std::vector<uint32_t>& codes, std::vector<BvhNode>* n
     stack.push_back({node.first, d + 1});
     stack.push_back({node.first + 1, d + 1});
   }
-  std::vector<BvhNode> out;
-  out.reserve(nodes->size());
-  out.push_back((*nodes)[0]);
-  std::vector<std::pair<uint32_t, uint32_t>> copy{{0, 0}};  // (old slot, new slot)
-  while (!copy.empty()) {
-    const auto [from, to] = copy.back();
-    copy.pop_back();
-    if (out[to].count > 0) continue;
-    const uint32_t child = (*nodes)[from].first, at = uint32_t(out.size());
-    out.push_back((*nodes)[child]);
-    out.push_back((*nodes)[child + 1]);
-    out[to].first = at;
-    copy.push_back({child, at});
-    copy.push_back({child + 1, at + 1});
-  }
-  out.shrink_to_fit();
-  *nodes = std::move(out);
+  compact_reachable(nodes);
   return collapsed;
 }
 
 }  // namespace
 
-Bvh build_lbvh(const Scene& scene, LbvhBuildInfo* info) {
+Bvh build_lbvh(const Scene& scene, LbvhBuildInfo* info, uint32_t max_leaf) {
+  if (max_leaf == 0) throw std::invalid_argument("build_lbvh: leaves of at least 1 primitive");
   const auto start = Clock::now();
   LbvhBuildInfo local;
   LbvhBuildInfo& stats = info ? *info : local;
@@ -183,12 +232,18 @@ Bvh build_lbvh(const Scene& scene, LbvhBuildInfo* info) {
       lbvh_refit_upwards(slot, bvh.nodes.data(), parents.data(), counters.data(), LbvhSerialSync{});
   stats.refit_ms = ms_since(t);
 
-  // 5. The traversal's stack bound.
+  // 5. The traversal's stack bound, on the radix tree (Karras's slots, which limit_depth reads).
   t = Clock::now();
   measure(bvh.nodes, &bvh.depth, &bvh.leaf_count);
   stats.radix_depth = bvh.depth;
   if (bvh.depth > kBvhMaxDepth) {
     stats.collapsed = limit_depth(codes, &bvh.nodes);
+    measure(bvh.nodes, &bvh.depth, &bvh.leaf_count);
+  }
+  // 6. Leaves over small ranges, the GPU's last pass (lbvh.h), then only the reachable nodes.
+  if (max_leaf > 1) {
+    leaves_over_small_ranges(max_leaf, &bvh.nodes);
+    compact_reachable(&bvh.nodes);
     measure(bvh.nodes, &bvh.depth, &bvh.leaf_count);
   }
   stats.limit_ms = ms_since(t);

@@ -27,7 +27,9 @@ struct LbvhBuildInfo {
 // primitive, 2n - 1 nodes laid out as lbvh.h describes. Where the radix tree is deeper than
 // kBvhMaxDepth, every internal node at that depth becomes a leaf over its range and the nodes
 // are compacted (depth-first, siblings adjacent): then leaves may hold more than one primitive.
-// Deterministic: the same scene gives the same tree, whatever the thread count.
-Bvh build_lbvh(const Scene& scene, LbvhBuildInfo* info = nullptr);
+// With max_leaf > 1, each internal node whose subtree holds at most max_leaf primitives is then
+// made a leaf over them, as the GPU build does it (lbvh_leaf_over_small_range), and the nodes
+// compacted. Deterministic: the same scene gives the same tree, whatever the thread count.
+Bvh build_lbvh(const Scene& scene, LbvhBuildInfo* info = nullptr, uint32_t max_leaf = 1);
 
 }  // namespace raylab

@@ -137,6 +137,29 @@ TEST_P(LbvhRender, CudaBvhOverTheGpuTreeMatchesCpuBaseline) {
   EXPECT_TRUE(images_agree(gpu, render_with("cpu-baseline", scene, s)));
 }
 
+// Leaves of up to 4 primitives (RAYLAB_LBVH_LEAF_SIZE=4): the same hits, so the same image bit
+// for bit and the same rays as leaves of one.
+TEST_P(LbvhRender, LeavesOfFourDrawTheImageOfLeavesOfOne) {
+  RAYLAB_SKIP_WITHOUT_GPU();
+  const std::string name = GetParam();
+  const Scene scene =
+      name == "benchmark" ? generate_paper_scene(1000, 1) : load_scene_file(scene_path(name));
+  const RenderSettings s = small_settings(160, 90, 2, 5);
+  setenv("RAYLAB_BVH_BUILDER", "lbvh", 1);
+  auto one = Registry::instance().get("cuda-bvh").create();
+  one->prepare(scene, s);
+  setenv("RAYLAB_LBVH_LEAF_SIZE", "4", 1);
+  auto four = Registry::instance().get("cuda-bvh").create();
+  four->prepare(scene, s);
+  unsetenv("RAYLAB_LBVH_LEAF_SIZE");
+  unsetenv("RAYLAB_BVH_BUILDER");
+  EXPECT_NE(four->prepare_stats().kernel.find("leaves 4"), std::string::npos);
+  Image a, b;
+  const RenderStats ra = one->render(a), rb = four->render(b);
+  EXPECT_EQ(testing::bit_differences(a, b), 0u);
+  EXPECT_EQ(ra.rays, rb.rays);
+}
+
 INSTANTIATE_TEST_SUITE_P(Scenes, LbvhRender,
                          ::testing::Values("benchmark", "paper-figure1.json", "obj-tetra.json",
                                            "hard/shared-edges.json", "hard/tiny-spheres.json",

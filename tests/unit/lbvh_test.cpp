@@ -9,6 +9,8 @@
 #include <cstring>
 #include <numeric>
 #include <random>
+#include <stdexcept>
+#include <string>
 #include <vector>
 
 #include "renderers/core/lbvh.h"
@@ -112,6 +114,59 @@ TEST(LbvhSteps, SlotsCoverTheNodeArrayOnce) {
       EXPECT_EQ(written[s] + (nodes[s].count > 0 ? 1u : 0u), 1u) << "n " << n << " slot " << s;
     }
   }
+}
+
+// The GPU's last pass with leaves of up to k primitives (lbvh_leaf_over_small_range, every
+// internal node at once): from the root, each internal node reached covers more than k
+// primitives, each leaf reached at most k, the leaves cover every sorted position once and in
+// order, and each leaf is as large as allowed: its parent covers more than k.
+TEST(LbvhSteps, LeavesOverSmallRangesFromEveryNodeAtOnce) {
+  std::mt19937 rng(5);
+  for (const uint32_t n : {2u, 3u, 7u, 64u, 1000u})
+    for (const uint32_t k : {2u, 4u, 8u}) {
+      std::vector<uint32_t> codes(n);
+      for (uint32_t& c : codes) c = rng() % (2 * n) & 0x3fffffffu;
+      std::sort(codes.begin(), codes.end());
+      std::vector<uint32_t> prims(n);
+      std::iota(prims.begin(), prims.end(), 0u);
+      std::vector<Vec3f> lo(n, Vec3f(0)), hi(n, Vec3f(1));
+      std::vector<BvhNode> nodes(2 * n - 1);
+      std::vector<uint32_t> parents(2 * n - 1, ~0u);
+      std::vector<LbvhRange> ranges(n - 1);
+      for (uint32_t i = 0; i + 1 < n; ++i) {
+        ranges[i] = lbvh_internal_node(codes.data(), n, i);
+        lbvh_write_node(i, ranges[i], prims.data(), lo.data(), hi.data(), nodes.data(),
+                        parents.data());
+      }
+      for (uint32_t i = n - 1; i-- > 0;)  // any order: each writes its own slot
+        lbvh_leaf_over_small_range(i, ranges[i], k, nodes.data());
+      uint32_t next = 0;  // the sorted position the next leaf (left to right) must start at
+      struct Item {
+        uint32_t slot, parent_size;
+      };
+      std::vector<Item> stack{{0, ~0u}};
+      while (!stack.empty()) {
+        const Item it = stack.back();
+        stack.pop_back();
+        const BvhNode& node = nodes[it.slot];
+        if (node.count > 0) {
+          EXPECT_EQ(node.first, next) << "n " << n << " k " << k;
+          EXPECT_LE(node.count, k);
+          EXPECT_GT(it.parent_size, k) << "a leaf whose parent was small enough";
+          next = node.first + node.count;
+          continue;
+        }
+        // An internal node's size: its children's ranges, found by walking down their edges.
+        uint32_t a = node.first, b = node.first + 1;
+        while (nodes[a].count == 0) a = nodes[a].first;
+        while (nodes[b].count == 0) b = nodes[b].first + 1;
+        const uint32_t size = nodes[b].first + nodes[b].count - nodes[a].first;
+        EXPECT_GT(size, k) << "an internal node small enough to be a leaf";
+        stack.push_back({node.first + 1, size});  // right pushed first: left pops first
+        stack.push_back({node.first, size});
+      }
+      EXPECT_EQ(next, n) << "n " << n << " k " << k;
+    }
 }
 
 // The GPU's threads reach the parents in any order; the boxes must not depend on it.
@@ -255,6 +310,30 @@ TEST(LbvhBuild, DepthLimitCollapsesDeepSubtrees) {
   compare_accels<Fp32>(chain, bvh, 2000, 6, &c32);
   compare_accels<Fp64>(chain, bvh, 2000, 7, &c64);
   EXPECT_GT(c32.hits, 0u);
+}
+
+// Leaves of up to 2, 4 and 8 primitives: the same invariants (leaves within the size, every
+// node reachable, compacted), fewer nodes, and BvhAccel still BruteForce's, exactly; on a
+// random scene and the benchmark.
+TEST(LbvhBuild, LeavesOverSmallRanges) {
+  std::vector<Scene> scenes = {random_scene(500, 300, 4), generate_paper_scene(1000, 1)};
+  for (const uint32_t k : {2u, 4u, 8u})
+    for (const Scene& scene : scenes) {
+      SCOPED_TRACE(std::to_string(k) + " per leaf, " + std::to_string(scene.spheres.size()));
+      const Bvh one = build_lbvh(scene);
+      const Bvh bvh = build_lbvh(scene, nullptr, k);
+      check_invariants(scene, bvh, k);
+      EXPECT_LT(bvh.nodes.size(), one.nodes.size());
+      EXPECT_LT(bvh.depth, one.depth);
+      EXPECT_EQ(bvh.prims, one.prims);
+      Counts<Fp32> c;
+      compare_accels<Fp32>(scene, bvh, 3000, k, &c);
+      EXPECT_GT(c.hits, 0u);
+    }
+  const Bvh four = build_lbvh(scenes[1], nullptr, 4);
+  std::printf("[ lbvh     ] benchmark, leaves of up to 4: %zu nodes (of %zu), depth %u\n",
+              four.nodes.size(), 2 * scenes[1].spheres.size() - 1, four.depth);
+  EXPECT_THROW(build_lbvh(scenes[0], nullptr, 0), std::invalid_argument);
 }
 
 TEST(LbvhAccel, ClosestAndOccludedEqualBruteForceOnRandomScenes) {
