@@ -1,5 +1,6 @@
 #!/usr/bin/env bash
-# What was tried for cuda-bvh's work layout and occupancy (docs/fast-variants.md), rerunnable:
+# What was tried for cuda-bvh's work layout and occupancy (docs/fast-variants.md), and for
+# cuda-iterative's register count (its scene argument, issue 23), rerunnable:
 # the paper's Table 2 workload (1280x720, depth 5, 5 spp) with each experiment knob, RUNS (5)
 # frames each, kernel time by CUDA events; then one Nsight Compute profile of the chosen kernel.
 # Usage: scripts/bvh-experiments.sh [RAYLAB_BINARY]   (logs under $OUT when set)
@@ -31,6 +32,9 @@ run() {  # label, then environment assignments
   run "4-wide tree, one lane a ray" RAYLAB_BVH_WIDTH=4
   VARIANT=cuda-bvh-general run "general kernel, 4-wide tree" RAYLAB_BVH_WIDTH=4
   VARIANT=cuda-fixed run "cuda-fixed (paper, same run)"
+  VARIANT=cuda-iterative run "cuda-iterative, scene pointer (default)"
+  VARIANT=cuda-iterative run "cuda-iterative, scene by value" RAYLAB_ITERATIVE_SCENE=value
+  VARIANT=cuda-iterative run "cuda-iterative, by value, 10 blocks" RAYLAB_ITERATIVE_SCENE=value-10-blocks
 } | tee "$out/bvh-experiments.txt"
 if command -v ncu >/dev/null; then
   ncu --clock-control none -k regex:render_bvh -c 1 --section SpeedOfLight --section Occupancy \

@@ -3,6 +3,9 @@
 // depth (1 << depth, the paper's static allocation), filled level by level (trace down), then
 // folded from the deepest level up (combine up). Every slot is visited whether its ray exists
 // or not, as in the paper: the cost of that is part of what this variant measures.
+#include <cstdlib>
+#include <string>
+
 #include "renderers/cuda/carveout_override.h"
 #include "renderers/cuda/paper_kernels.cuh"
 #include "renderers/registry.h"
@@ -12,10 +15,9 @@ namespace {
 
 constexpr uint32_t kIterativeMaxDepth = 10;
 
-// The scene through a device pointer, as in cuda-fixed (whose comment says why).
+// One pixel: every sample's ray tree down, then up.
 template <int Depth>
-__global__ void render_iterative(const SceneView* scene_ptr, PixelJob job) {
-  const SceneView& scene = *scene_ptr;
+__device__ __forceinline__ void iterative_pixel(const SceneView& scene, const PixelJob& job) {
   constexpr int kNodes = 1 << Depth;  // nodes 1 .. kNodes-1; slot 0 unused, as in the paper
   const uint32_t x = blockIdx.x * blockDim.x + threadIdx.x;
   const uint32_t y = blockIdx.y * blockDim.y + threadIdx.y;
@@ -71,6 +73,34 @@ __global__ void render_iterative(const SceneView* scene_ptr, PixelJob job) {
   add_rays(job.ray_counter, ray_count);
 }
 
+// The scene through a device pointer, as in cuda-fixed (whose comment says why). It costs
+// registers: ptxas keeps the view's fields it loads, where a kernel parameter is read from the
+// constant bank at each use. Depth 5, ptxas -v (sm_90, CUDA 13.0.88): 126 registers, so 8
+// blocks of 64 threads an SM; before the pointer (dcdf9f5, the first H100 baseline's tree) 95,
+// so 10. That is the 21% slower kernel the H100 baselines saw (issue 23).
+template <int Depth>
+__global__ void render_iterative(const SceneView* scene_ptr, PixelJob job) {
+  iterative_pixel<Depth>(*scene_ptr, job);
+}
+
+// The experiment (RAYLAB_ITERATIVE_SCENE, depth 5 only): the scene as a kernel parameter again
+// (107 registers, no spills: 9 blocks), and that with 10 blocks asked of ptxas (96 registers,
+// 28 bytes of spills). The miscompile of cuda_fixed.cu hit a parameter bound to the recursive
+// trace's reference; this kernel does not recurse, and the GPU agreement tests would see it.
+template <int Depth>
+__global__ void render_iterative_by_value(const __grid_constant__ SceneView scene, PixelJob job) {
+  iterative_pixel<Depth>(scene, job);
+}
+template <int Depth>
+__global__ void __launch_bounds__(64, 10)
+    render_iterative_by_value_10(const __grid_constant__ SceneView scene, PixelJob job) {
+  iterative_pixel<Depth>(scene, job);
+}
+
+enum class SceneArgument { Pointer, Value, Value10Blocks };
+
+constexpr uint32_t kExperimentDepth = 5;
+
 template <int Depth>
 void launch_depth(uint32_t depth, const SceneView* scene, const PixelJob& job) {
   if constexpr (Depth <= int(kIterativeMaxDepth)) {
@@ -97,12 +127,43 @@ class CudaIterative final : public CudaRenderer {
       throw UnsupportedScene("cuda-iterative is compiled for depths 1 to " +
                              std::to_string(kIterativeMaxDepth) + ", not " +
                              std::to_string(settings_.max_depth));
+    const char* knob = std::getenv("RAYLAB_ITERATIVE_SCENE");
+    const std::string choice = knob && *knob ? knob : "pointer";
+    if (choice == "pointer") {
+      argument_ = SceneArgument::Pointer;
+    } else if (choice == "value" || choice == "value-10-blocks") {
+      if (settings_.max_depth != kExperimentDepth)
+        throw UnsupportedScene("cuda-iterative: RAYLAB_ITERATIVE_SCENE=" + choice +
+                               " is compiled for depth " + std::to_string(kExperimentDepth) +
+                               " only, not " + std::to_string(settings_.max_depth));
+      argument_ = choice == "value" ? SceneArgument::Value : SceneArgument::Value10Blocks;
+    } else {
+      throw UnsupportedScene(
+          "cuda-iterative: RAYLAB_ITERATIVE_SCENE is pointer, value or value-10-blocks, not " +
+          choice);
+    }
   }
   void launch() override {
-    launch_depth<1>(settings_.max_depth, scene_.device_view(),
-                    PixelJob{width_, height_, settings_.spp, settings_.max_depth, settings_.seed,
-                             framebuffer_.get(), ray_counter_.get()});
+    const PixelJob job{width_,
+                       height_,
+                       settings_.spp,
+                       settings_.max_depth,
+                       settings_.seed,
+                       framebuffer_.get(),
+                       ray_counter_.get()};
+    if (argument_ == SceneArgument::Pointer) {
+      launch_depth<1>(settings_.max_depth, scene_.device_view(), job);
+      return;
+    }
+    const auto kernel = argument_ == SceneArgument::Value
+                            ? render_iterative_by_value<kExperimentDepth>
+                            : render_iterative_by_value_10<kExperimentDepth>;
+    apply_carveout_override(kernel);
+    kernel<<<paper_grid(job.width, job.height), paper_block()>>>(scene_.view(), job);
+    RAYLAB_CUDA_CHECK_LAUNCH("render_iterative");
   }
+
+  SceneArgument argument_ = SceneArgument::Pointer;
 };
 
 }  // namespace

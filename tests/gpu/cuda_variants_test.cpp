@@ -233,6 +233,38 @@ TEST(CudaBvh, FourWideTreeAndRegisterBudgetsDrawTheBinaryTreesImage) {
   }
 }
 
+// cuda-iterative's scene-argument experiment (RAYLAB_ITERATIVE_SCENE): the kernel parameter and
+// its 10-block register budget run the pointer kernel's code, so its image, bit for bit, with
+// the same rays; at depth 5 with several samples, where cuda_fixed.cu's miscompile showed.
+TEST(CudaVariants, IterativeSceneArgumentsDrawTheSameImage) {
+  RAYLAB_SKIP_WITHOUT_GPU();
+  for (const char* name : {"benchmark", "paper-figure1.json"}) {
+    SCOPED_TRACE(name);
+    const Scene scene = load(name);
+    const RenderSettings s = small_settings(96, 54, 3, 5);
+    auto pointer = Registry::instance().get("cuda-iterative").create();
+    pointer->prepare(scene, s);
+    Image a;
+    const RenderStats ra = pointer->render(a);
+    for (const char* choice : {"value", "value-10-blocks"}) {
+      SCOPED_TRACE(choice);
+      setenv("RAYLAB_ITERATIVE_SCENE", choice, 1);
+      auto other = Registry::instance().get("cuda-iterative").create();
+      other->prepare(scene, s);
+      unsetenv("RAYLAB_ITERATIVE_SCENE");
+      Image b;
+      const RenderStats rb = other->render(b);
+      EXPECT_EQ(testing::bit_differences(a, b), 0u);
+      EXPECT_EQ(ra.rays, rb.rays);
+    }
+  }
+  setenv("RAYLAB_ITERATIVE_SCENE", "value", 1);
+  auto at_depth_3 = Registry::instance().get("cuda-iterative").create();
+  EXPECT_THROW(at_depth_3->prepare(load("benchmark"), small_settings(16, 16, 1, 3)),
+               UnsupportedScene);
+  unsetenv("RAYLAB_ITERATIVE_SCENE");
+}
+
 TEST(CudaVariants, IterativeRefusesDepthItWasNotCompiledFor) {
   RAYLAB_SKIP_WITHOUT_GPU();
   const Scene scene = load_scene_file(scene_path("paper-figure1.json"));
