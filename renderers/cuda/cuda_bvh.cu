@@ -247,13 +247,7 @@ class CudaBvh final : public CudaRenderer {
 
   void launch() override {
     const dim3 block(32, kWarpsPerBlock);
-    const PixelJob job{width_,
-                       height_,
-                       settings_.spp,
-                       settings_.max_depth,
-                       settings_.seed,
-                       framebuffer_.get(),
-                       ray_counter_.get()};
+    const PixelJob job = pixel_job();
     if (persistent_) {
       RAYLAB_CUDA_CHECK(cudaMemsetAsync(tile_counter_.get(), 0, sizeof(unsigned int)));
       kernel_<<<persistent_blocks_, block>>>(view_.get(), job, queue_);

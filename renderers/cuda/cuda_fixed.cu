@@ -36,9 +36,7 @@ class CudaFixed final : public CudaRenderer {
     apply_carveout_override(render_fixed);
   }
   void launch() override {
-    render_fixed<<<paper_grid(width_, height_), paper_block()>>>(
-        scene_.device_view(), PixelJob{width_, height_, settings_.spp, settings_.max_depth,
-                                       settings_.seed, framebuffer_.get(), ray_counter_.get()});
+    render_fixed<<<paper_grid(width_, height_), paper_block()>>>(scene_.device_view(), pixel_job());
     RAYLAB_CUDA_CHECK_LAUNCH("render_fixed");
   }
 };

@@ -144,13 +144,7 @@ class CudaIterative final : public CudaRenderer {
     }
   }
   void launch() override {
-    const PixelJob job{width_,
-                       height_,
-                       settings_.spp,
-                       settings_.max_depth,
-                       settings_.seed,
-                       framebuffer_.get(),
-                       ray_counter_.get()};
+    const PixelJob job = pixel_job();
     if (argument_ == SceneArgument::Pointer) {
       launch_depth<1>(settings_.max_depth, scene_.device_view(), job);
       return;

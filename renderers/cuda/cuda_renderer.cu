@@ -5,6 +5,7 @@
 
 #include "profiling/nvtx.h"
 #include "renderers/cuda/cuda_renderer.h"
+#include "renderers/cuda/paper_kernels.cuh"
 #include "renderers/cuda/restack_probe.h"
 
 namespace raylab {
@@ -81,6 +82,16 @@ RenderStats CudaRenderer::render(Image& image) {
       std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - wall_start)
           .count();
   return stats;
+}
+
+PixelJob CudaRenderer::pixel_job() const {
+  return PixelJob{width_,
+                  height_,
+                  settings_.spp,
+                  settings_.max_depth,
+                  settings_.seed,
+                  framebuffer_.get(),
+                  ray_counter_.get()};
 }
 
 }  // namespace raylab

@@ -9,6 +9,8 @@
 
 namespace raylab {
 
+struct PixelJob;  // paper_kernels.cuh
+
 // One output pixel as the kernels write it.
 struct DevicePixel {
   float r, g, b;
@@ -27,6 +29,8 @@ class CudaRenderer : public Renderer {
   virtual void launch() = 0;
   // Called at the end of prepare(), once the scene is on the device.
   virtual void prepare_variant(const Scene& /*scene*/) {}
+  // What every render kernel is told of the frame: its size, the settings and the buffers.
+  PixelJob pixel_job() const;
 
   const std::string name_;
   DeviceScene scene_;

@@ -105,9 +105,7 @@ class CudaShared final : public CudaRenderer {
   }
   void launch() override {
     render_shared<<<paper_grid(width_, height_), paper_block(), layout_.total>>>(
-        scene_.view(), layout_,
-        PixelJob{width_, height_, settings_.spp, settings_.max_depth, settings_.seed,
-                 framebuffer_.get(), ray_counter_.get()});
+        scene_.view(), layout_, pixel_job());
     RAYLAB_CUDA_CHECK_LAUNCH("render_shared");
   }
 
