@@ -27,14 +27,14 @@ class InputError(Exception):
 
 
 def kernel_time(record):
-    """(median, standard error of the median, runs) of a record's kernel time in ms."""
+    """(median, standard error of the median) of a record's kernel time in ms."""
     timing = record.get("timing") or {}
     stats = timing.get("kernel_ms_stats")
     runs = len(timing.get("kernel_ms") or [])
     if not stats or runs == 0:
         raise InputError(f"record {record.get('id')!r} has no kernel time")
     se = 1.2533 * float(stats.get("stddev", 0.0)) / math.sqrt(runs)
-    return float(stats["median"]), se, runs
+    return float(stats["median"]), se
 
 
 def point_key(params):
@@ -63,8 +63,8 @@ def compare(records):
                            " record to compare with")
             continue
         s, g = pair[SPECIALISED], pair[GENERAL]
-        ms_s, se_s, _ = kernel_time(s)
-        ms_g, se_g, _ = kernel_time(g)
+        ms_s, se_s = kernel_time(s)
+        ms_g, se_g = kernel_time(g)
         if ms_g <= 0:
             raise InputError(f"record {g.get('id')!r} has a kernel time of {ms_g} ms")
         allowed = max(TOLERANCE * ms_g, 2 * math.hypot(se_s, se_g))

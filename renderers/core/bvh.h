@@ -96,6 +96,22 @@ RAYLAB_HD RAYLAB_INLINE double bvh_next_up(double x) {
   return ::nextafter(x, double(INFINITY));
 }
 
+// The next deferred node of a closest-hit traversal: popped until one whose entry is not beyond
+// the best hit so far (t), into *node; false once the stack is empty. A deferred node entered
+// beyond the best hit cannot hold a nearer one.
+template <typename T>
+RAYLAB_HD RAYLAB_INLINE bool pop_nearer(const uint32_t* stack_node, const T* stack_entry,
+                                        uint32_t* sp, T t, uint32_t* node) {
+  while (*sp > 0) {
+    --*sp;
+    if (stack_entry[*sp] <= t) {
+      *node = stack_node[*sp];
+      return true;
+    }
+  }
+  return false;
+}
+
 template <typename T>
 struct BvhRay {
   Vec3<T> origin;
@@ -227,16 +243,7 @@ struct BvhAccelT {
         }
       }
       // Next deferred node whose entry is still not beyond the best hit.
-      bool found = false;
-      while (sp > 0) {
-        --sp;
-        if (stack_entry[sp] <= hit.t) {
-          node = stack_node[sp];
-          found = true;
-          break;
-        }
-      }
-      if (!found) break;
+      if (!pop_nearer(stack_node, stack_entry, &sp, hit.t, &node)) break;
     }
     return hit;
   }

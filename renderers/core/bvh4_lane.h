@@ -5,9 +5,9 @@
 // that gives). Host and device: the host runs it in the tests.
 //
 // The exactness contract of bvh.h holds: each child box is the binary tree's own, tested by the
-// binary traversal's own operations (BvhRay's steps); the primitive tests are BvhAccelT's; a primitive test accepts
-// t below the float after the best t and an equal t keeps the lower id. So closest() returns
-// BruteForce's (t, primitive) exactly, in any order of visits.
+// binary traversal's own operations (BvhRay's steps); the primitive tests are BvhAccelT's; a
+// primitive test accepts t below the float after the best t and an equal t keeps the lower id. So
+// closest() returns BruteForce's (t, primitive) exactly, in any order of visits.
 #pragma once
 
 #include <cstdint>
@@ -161,16 +161,7 @@ struct Bvh4LaneAccelT {
         }
       }
       // Next deferred reference whose entry is still not beyond the best hit.
-      bool found = false;
-      while (sp > 0) {
-        --sp;
-        if (stack_entry[sp] <= hit.t) {
-          ref = stack_ref[sp];
-          found = true;
-          break;
-        }
-      }
-      if (!found) break;
+      if (!pop_nearer(stack_ref, stack_entry, &sp, hit.t, &ref)) break;
     }
     return hit;
   }

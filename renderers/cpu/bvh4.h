@@ -172,16 +172,7 @@ inline Hit<float> wide_closest(const SceneView& scene, const typename WideRay::N
       }
     }
     // Next deferred reference whose entry is still not beyond the best hit.
-    bool found = false;
-    while (sp > 0) {
-      --sp;
-      if (stack_entry[sp] <= hit.t) {
-        ref = stack_ref[sp];
-        found = true;
-        break;
-      }
-    }
-    if (!found) break;
+    if (!pop_nearer(stack_ref, stack_entry, &sp, hit.t, &ref)) break;
   }
   return hit;
 }

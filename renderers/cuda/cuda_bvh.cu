@@ -163,6 +163,16 @@ class CudaBvh final : public CudaRenderer {
     if (choice != "auto" && choice != "sah" && choice != "lbvh")
       throw UnsupportedScene(name_ + ": RAYLAB_BVH_BUILDER is sah, lbvh or auto, not " + choice);
     gpu_build_ = choice == "lbvh" || (choice == "auto" && prims >= kLbvhFrom);
+    kernel_set_ = specialise_ ? specialised_feature_set(scene.features()) : kAllFeatures;
+    // The width experiment is refused before any tree is built for it.
+    tree_width_ = env_int("RAYLAB_BVH_WIDTH", 2);
+    if (tree_width_ != 2 && tree_width_ != 4)
+      throw UnsupportedScene(name_ + ": RAYLAB_BVH_WIDTH is 2 or 4, not " +
+                             std::to_string(tree_width_));
+    if (tree_width_ == 4 && (gpu_build_ || !wide_kernel(kernel_set_)))
+      throw UnsupportedScene(name_ +
+                             ": RAYLAB_BVH_WIDTH=4 is compiled for the spheres-and-mirrors and "
+                             "the all-features kernels over the SAH tree only");
     SceneView view = scene_.view();
     if (gpu_build_) {
       // RAYLAB_LBVH_LEAF_SIZE: primitives a leaf may hold (lbvh.h), an experiment knob.
@@ -183,12 +193,8 @@ class CudaBvh final : public CudaRenderer {
       prims_.upload(bvh_.prims);
       attach_bvh(view, {nodes_.get(), prims_.get(), uint32_t(bvh_.nodes.size())});
     }
-    tree_width_ = env_int("RAYLAB_BVH_WIDTH", 2);
-    if (tree_width_ != 2 && tree_width_ != 4)
-      throw UnsupportedScene(name_ + ": RAYLAB_BVH_WIDTH is 2 or 4, not " +
-                             std::to_string(tree_width_));
     wide_ = {};
-    if (tree_width_ == 4 && !gpu_build_) {
+    if (tree_width_ == 4) {
       // The collapse keeps the binary tree's primitive list, so the leaves index prims_.
       NvtxRange collapse("bvh collapse to 4 wide");
       wide_ = collapse_bvh4(bvh_);
@@ -198,19 +204,11 @@ class CudaBvh final : public CudaRenderer {
     }
     view_.upload(std::vector<SceneView>{view});
 
-    kernel_set_ = specialise_ ? specialised_feature_set(scene.features()) : kAllFeatures;
-    kernel_ = kernel_for(kernel_set_, gpu_build_);
+    kernel_ = tree_width_ == 4 ? wide_kernel(kernel_set_) : kernel_for(kernel_set_, gpu_build_);
     kernel_name_ = describe_kernel(kernel_set_);
     if (gpu_build_) kernel_name_ += " lbvh stack";
     if (gpu_build_ && lbvh_leaf_ > 1) kernel_name_ += " leaves " + std::to_string(lbvh_leaf_);
-    if (tree_width_ == 4) {
-      if (gpu_build_ || !wide_kernel(kernel_set_))
-        throw UnsupportedScene(name_ +
-                               ": RAYLAB_BVH_WIDTH=4 is compiled for the spheres-and-mirrors and "
-                               "the all-features kernels over the SAH tree only");
-      kernel_ = wide_kernel(kernel_set_);
-      kernel_name_ += " 4-wide";
-    }
+    if (tree_width_ == 4) kernel_name_ += " 4-wide";
     // Experiment knobs (docs/fast-variants.md records what they measured).
     if (const char* knob = std::getenv("RAYLAB_BVH_MIN_BLOCKS"); knob && *knob) {
       char* end = nullptr;

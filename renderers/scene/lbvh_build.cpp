@@ -66,7 +66,7 @@ void compact_reachable(std::vector<BvhNode>* nodes) {
 // Each internal node whose subtree holds at most max_leaf primitives becomes a leaf over them,
 // the highest first: the tree lbvh_leaf_over_small_range makes on the GPU (run on every internal
 // node, it makes the same nodes leaves; those below them are unreachable either way). Here the
-// ranges come from the tree itself, so the depth limit's compacted tree takes it too.
+// ranges come from the tree itself, so a tree the depth limit cut takes it too.
 void leaves_over_small_ranges(uint32_t max_leaf, std::vector<BvhNode>* nodes) {
   std::vector<BvhNode>& tree = *nodes;
   // Each node's sorted range [first, end), children before parents: an explicit post-order.
@@ -105,8 +105,8 @@ void leaves_over_small_ranges(uint32_t max_leaf, std::vector<BvhNode>* nodes) {
 }
 
 // Every internal node at depth kBvhMaxDepth becomes a leaf over its whole sorted range (the
-// prims of a subtree are contiguous), then the reachable nodes are compacted. Returns the
-// number of nodes collapsed. `nodes` is still in Karras's slots (no compaction before).
+// prims of a subtree are contiguous); the caller compacts. Returns the number of nodes
+// collapsed. `nodes` is in Karras's slots (lbvh_slot), which this reads.
 uint32_t limit_depth(const std::vector<uint32_t>& codes, std::vector<BvhNode>* nodes) {
   const uint32_t n = uint32_t(codes.size());
   uint32_t collapsed = 0;
@@ -127,7 +127,6 @@ uint32_t limit_depth(const std::vector<uint32_t>& codes, std::vector<BvhNode>* n
     stack.push_back({node.first, d + 1});
     stack.push_back({node.first + 1, d + 1});
   }
-  compact_reachable(nodes);
   return collapsed;
 }
 
@@ -236,13 +235,11 @@ Bvh build_lbvh(const Scene& scene, LbvhBuildInfo* info, uint32_t max_leaf) {
   t = Clock::now();
   measure(bvh.nodes, &bvh.depth, &bvh.leaf_count);
   stats.radix_depth = bvh.depth;
-  if (bvh.depth > kBvhMaxDepth) {
-    stats.collapsed = limit_depth(codes, &bvh.nodes);
-    measure(bvh.nodes, &bvh.depth, &bvh.leaf_count);
-  }
-  // 6. Leaves over small ranges, the GPU's last pass (lbvh.h), then only the reachable nodes.
-  if (max_leaf > 1) {
-    leaves_over_small_ranges(max_leaf, &bvh.nodes);
+  if (bvh.depth > kBvhMaxDepth) stats.collapsed = limit_depth(codes, &bvh.nodes);
+  // 6. Leaves over small ranges, the GPU's last pass (lbvh.h). Then, where either step made
+  // internal nodes leaves, only the reachable nodes, once.
+  if (max_leaf > 1) leaves_over_small_ranges(max_leaf, &bvh.nodes);
+  if (stats.collapsed > 0 || max_leaf > 1) {
     compact_reachable(&bvh.nodes);
     measure(bvh.nodes, &bvh.depth, &bvh.leaf_count);
   }

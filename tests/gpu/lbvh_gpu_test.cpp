@@ -120,11 +120,14 @@ TEST(LbvhGpu, MillionSpheresTreeIsValid) {
 
 class LbvhRender : public ::testing::TestWithParam<const char*> {};
 
+// The benchmark scene, or a file under scenes/.
+Scene scene_named(const std::string& name) {
+  return name == "benchmark" ? generate_paper_scene(1000, 1) : load_scene_file(scene_path(name));
+}
+
 TEST_P(LbvhRender, CudaBvhOverTheGpuTreeMatchesCpuBaseline) {
   RAYLAB_SKIP_WITHOUT_GPU();
-  const std::string name = GetParam();
-  const Scene scene =
-      name == "benchmark" ? generate_paper_scene(1000, 1) : load_scene_file(scene_path(name));
+  const Scene scene = scene_named(GetParam());
   const RenderSettings s = small_settings(160, 90, 2, 5);
   setenv("RAYLAB_BVH_BUILDER", "lbvh", 1);
   auto renderer = Registry::instance().get("cuda-bvh").create();
@@ -141,9 +144,7 @@ TEST_P(LbvhRender, CudaBvhOverTheGpuTreeMatchesCpuBaseline) {
 // for bit and the same rays as leaves of one.
 TEST_P(LbvhRender, LeavesOfFourDrawTheImageOfLeavesOfOne) {
   RAYLAB_SKIP_WITHOUT_GPU();
-  const std::string name = GetParam();
-  const Scene scene =
-      name == "benchmark" ? generate_paper_scene(1000, 1) : load_scene_file(scene_path(name));
+  const Scene scene = scene_named(GetParam());
   const RenderSettings s = small_settings(160, 90, 2, 5);
   setenv("RAYLAB_BVH_BUILDER", "lbvh", 1);
   auto one = Registry::instance().get("cuda-bvh").create();
