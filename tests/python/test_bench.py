@@ -4,7 +4,7 @@ In a temporary clone of this repository the module makes its own history on top 
 
     base     HEAD as checked out
     c1       a README line (no code change)
-    c2       cpu-baseline renders every frame three times (a real code change in the copy)
+    c2       cpu-baseline renders every frame six times (a real code change in the copy)
     c3       another README line
     broken   (a branch off c3) a C++ file that does not compile
 
@@ -16,7 +16,8 @@ tree is refused for --bisect and measured as WORKTREE (its diff hash in the head
 The builds go to one cache per module run (shared by the tests: base, c1, c2, c3, broken and
 one WORKTREE build in all); ccache's own cache is the user's, so a second run of the module
 compiles little. The CPU here is shared and noisy, so the time budget and the bisect threshold
-are 25%: far below the 200% that c2 adds, far above what noise does to a median.
+are 25% (100% for the bisect): far below the 500% that c2 adds, far above what noise does to a
+median.
 """
 
 from __future__ import annotations
@@ -37,17 +38,18 @@ RAYLAB = os.environ.get("RAYLAB_BIN")
 TIMEOUT_S = 1800
 VARIANTS = os.path.join("renderers", "cpu", "cpu_variants.cpp")
 
-# The slow change: cpu-baseline's renderer wrapped in one that renders each frame three times.
-SLOW_CLASS = """// raylab bench test: cpu-baseline renders every frame three times.
-class ThreeFrames final : public Renderer {
+# The slow change: cpu-baseline's renderer wrapped in one that renders each frame six times.
+# Six, not three: a 48x27 frame's fixed costs dilute the factor, and 3x once measured under the
+# bisect's 2x threshold on a loaded 2-core CI machine.
+SLOW_CLASS = """// raylab bench test: cpu-baseline renders every frame six times.
+class SixFrames final : public Renderer {
  public:
-  explicit ThreeFrames(std::unique_ptr<Renderer> inner) : inner_(std::move(inner)) {}
+  explicit SixFrames(std::unique_ptr<Renderer> inner) : inner_(std::move(inner)) {}
   void prepare(const Scene& scene, const RenderSettings& settings) override {
     inner_->prepare(scene, settings);
   }
   RenderStats render(Image& image) override {
-    inner_->render(image);
-    inner_->render(image);
+    for (int i = 0; i < 5; ++i) inner_->render(image);
     return inner_->render(image);
   }
   PrepareStats prepare_stats() const override { return inner_->prepare_stats(); }
@@ -86,7 +88,7 @@ def make_slow(source: str) -> str:
                     "and BASELINE_FACTORY in this test")
     source = source.replace("void register_cpu_variants(Registry& registry) {", SLOW_CLASS)
     return source.replace(BASELINE_FACTORY,
-                          f"std::make_unique<ThreeFrames>({BASELINE_FACTORY})")
+                          f"std::make_unique<SixFrames>({BASELINE_FACTORY})")
 
 
 class History:
@@ -214,7 +216,7 @@ def test_commit_against_itself_is_within_budget(history):
 def test_bisect_finds_the_slow_commit_and_resumes(history):
     h, c = history, history.commits
     out = os.path.join(h.root, "bisect")
-    # c2 makes the point 3x slower (+200%); a threshold of +100% leaves room for the noise of
+    # c2 makes the point 6x slower (+500%); a threshold of +100% leaves room for the noise of
     # 48x27 frames on a loaded 2-core machine, where +25% once judged c1 bad.
     args = ["--bisect", c["base"], c["c3"], h.spec, "--only", "variant=cpu-baseline",
             "--threshold", "100", "-o", out, "--preset", "cpu", "--cache-dir", h.cache]
