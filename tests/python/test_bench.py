@@ -143,7 +143,7 @@ def history(tmp_path_factory):
     h.edit("README.md", lambda t: t + "\nA line that changes no code (bench test c1).\n")
     h.commit("c1", "c1: a README line")
     h.edit(VARIANTS, make_slow)
-    h.commit("c2", "c2: cpu-baseline renders every frame three times")
+    h.commit("c2", "c2: cpu-baseline renders every frame six times")
     h.edit("README.md", lambda t: t + "\nAnother line that changes no code (bench test c3).\n")
     h.commit("c3", "c3: another README line")
     git(h.repo, "checkout", "-q", "-b", "broken")
