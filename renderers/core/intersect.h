@@ -50,7 +50,10 @@ RAYLAB_HD RAYLAB_INLINE bool intersect_sphere(const Vec4f& sphere, const Ray<typ
   // The paper's code divides with a double literal in the way; Lit keeps that leak in the
   // baseline and is float elsewhere.
   T t0 = T(c * (Lit(1.0) / q)), t1 = q;
-  if (t0 > t1) {
+  // q is the root of the larger magnitude: after the swap it is t0, and negative (the origin is
+  // inside, and the far root is c / q).
+  const bool swapped = t0 > t1;
+  if (swapped) {
     T tmp = t0;
     t0 = t1;
     t1 = tmp;
@@ -65,7 +68,8 @@ RAYLAB_HD RAYLAB_INLINE bool intersect_sphere(const Vec4f& sphere, const Ray<typ
   //     second order: E_disc = gamma6 2r (|f|_1 + r) + (gamma12 |f|_1)^2 (|l| <= r on a hit);
   //   root: E_root = E_disc / root + u root (or sqrt(E_disc) + u root when disc < 2 E_disc);
   //   q = -(b + root) or root - b, |q| = |b| + root: E_q = E_b + E_root + gamma3 |q|;
-  //   c = f.f - r^2: E_c = gamma6 (f.f + r^2); t = c / q: E = (E_c + |t| E_q) / |q| + gamma5 |t|.
+  //   c = f.f - r^2: E_c = gamma6 (f.f + r^2); t = c / q: E = (E_c + |t| E_q) / (|q| - E_q) +
+  //     gamma5 |t|, or no useful bound (huge) where |q| <= E_q.
   const T f1 = math_abs(f.x) + math_abs(f.y) + math_abs(f.z);
   const T e_b = gamma_bound<T>(4) * f1;
   const T e_disc = gamma_bound<T>(6) * T(2) * math_abs(radius) * (f1 + math_abs(radius)) +
@@ -75,14 +79,15 @@ RAYLAB_HD RAYLAB_INLINE bool intersect_sphere(const Vec4f& sphere, const Ray<typ
   const T aq = math_abs(q);
   const T e_q = e_b + e_root + gamma_bound<T>(3) * aq;
   const T e_c = gamma_bound<T>(6) * (ff + rr);
-  const T e_t0 = aq > e_q
-                     ? (e_c + math_abs(t0) * e_q) / (aq - e_q) + gamma_bound<T>(5) * math_abs(t0)
-                     : T(3.0e38f);
-  T chosen = t, e = near ? e_t0 : e_q;
+  // The chosen root is c / q when it is the near one, or the far one after a swap.
+  T chosen = t, e = e_q;
+  if (near || swapped)
+    e = aq > e_q ? (e_c + math_abs(t) * e_q) / (aq - e_q) + gamma_bound<T>(5) * math_abs(t)
+                 : T(3.0e38f);
   if (!(chosen > e)) {
     if (!near) return false;
     chosen = t1;  // the near root is within rounding of the origin: the origin is on the sphere
-    e = e_q;
+    e = e_q;      // not swapped: the far root is q
     if (!(chosen > e && chosen < t_max)) return false;
   }
   if (Q == Query::Shadow && !(chosen + e < t_max)) return false;

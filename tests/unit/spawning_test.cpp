@@ -135,6 +135,79 @@ TEST(Spawning, CoplanarNeighboursAreNotHitDouble) {
   for (float d : {0.0f, 1e3f, 1e5f}) check_floor<Fp64>(d, 2);
 }
 
+// The bounds of both roots of a ray/sphere hold the true root of the equation the code solves,
+// |f + t d|^2 = r^2 with |d| = 1 and f = o - c exact, computed in long double from the same
+// float inputs: for rays from outside aimed at and grazing the sphere, from inside it towards
+// and away from its centre (where the far root is c / q, not q), and from points on it. The
+// bound E of the root a query accepts is read off the shadow query, which accepts it exactly
+// when t + E < t_max: the least such t_max, by bisection.
+template <typename P>
+void check_root_bounds(const Vec4f& s, uint32_t seed) {
+  using T = typename P::Real;
+  std::mt19937 rng(seed);
+  std::normal_distribution<double> g;
+  std::uniform_real_distribution<double> unit(0, 1);
+  const Vec3<T> c(T(s.x), T(s.y), T(s.z));
+  const T r = T(s.w);
+  uint64_t roots = 0, far_roots = 0;
+  LD worst = 0;
+  for (int i = 0; i < 4000; ++i) {
+    const Vec3<T> dir = normalize(Vec3<T>(T(g(rng)), T(g(rng)), T(g(rng))));
+    const Vec3<T> side = normalize(cross(dir, Vec3<T>(T(0.3), T(1), T(0.2))));
+    Ray<T> ray;
+    // From outside (1.5-30 radii) aimed at the sphere, or from inside (0-0.999 radii) or on it,
+    // towards its centre or any way.
+    const double where = unit(rng);
+    const double dist = where < 0.4 ? 1.5 + 30 * unit(rng) : where < 0.8 ? 0.999 * unit(rng) : 1;
+    ray.origin = c - dir * (r * T(dist));
+    ray.dir = where < 0.4 ? normalize(c + side * (r * T(unit(rng))) - ray.origin) : dir;
+    if (where >= 0.6 && where < 0.8) ray.dir = normalize(Vec3<T>(T(g(rng)), T(g(rng)), T(g(rng))));
+    const LD fx = LD(ray.origin.x) - LD(c.x), fy = LD(ray.origin.y) - LD(c.y),
+             fz = LD(ray.origin.z) - LD(c.z);
+    const LD dx = ray.dir.x, dy = ray.dir.y, dz = ray.dir.z;
+    const LD b = fx * dx + fy * dy + fz * dz;
+    const LD lx = fx - dx * b, ly = fy - dy * b, lz = fz - dz * b;
+    const LD disc = LD(r) * LD(r) - (lx * lx + ly * ly + lz * lz);
+    if (disc < 0) continue;  // no true root to compare with
+    const LD q = b > 0 ? -(b + std::sqrt(disc)) : std::sqrt(disc) - b;
+    const LD cq = (fx * fx + fy * fy + fz * fz - LD(r) * LD(r)) / q;
+    for (bool far_only : {false, true}) {
+      T t;
+      if (!intersect_sphere<P>(s, ray, far_only, T(3.0e38f), &t)) continue;
+      const LD true_t = std::fabs(LD(t) - q) < std::fabs(LD(t) - cq) ? q : cq;
+      // The least t_max the shadow query accepts t under, t + E.
+      LD lo = t, hi = 4 * LD(t) + 1;
+      T t_shadow;
+      if (!intersect_sphere<P, Query::Shadow>(s, ray, far_only, T(hi), &t_shadow)) continue;
+      while (hi - lo > (hi - LD(t)) * 1e-4L + 1e-30L) {
+        const LD mid = (lo + hi) / 2;
+        (intersect_sphere<P, Query::Shadow>(s, ray, far_only, T(mid), &t_shadow) ? hi : lo) = mid;
+      }
+      const LD bound = hi - LD(t), error = std::fabs(LD(t) - true_t);
+      ++roots;
+      far_roots += far_only;
+      worst = std::max(worst, error / bound);
+      ASSERT_LE(error, bound) << (far_only ? "far" : "near") << " root " << double(t) << " off by "
+                              << double(error) << ", bound " << double(bound) << ", true "
+                              << double(true_t) << ", ray " << i << " from " << dist << " radii";
+    }
+  }
+  std::printf(
+      "[ spawning ] %s sphere r %g at %g: %llu roots (%llu far), true root at most %.2f "
+      "of the bound\n",
+      P::name, double(r), double(length(c)), (unsigned long long)roots,
+      (unsigned long long)far_roots, double(worst));
+  EXPECT_GT(far_roots, 2000u);
+}
+
+TEST(Spawning, SphereRootBoundsHoldTheTrueRoots) {
+  for (const Vec4f& s : {Vec4f{0, 0, 0, 1}, Vec4f{3, -2, 5, 1e-4f}, Vec4f{1e5f, 1e5f, 1e5f, 1},
+                         Vec4f{0, -10004, 20, 10000}, Vec4f{1e4f, 2e4f, -3e4f, 1e3f}}) {
+    check_root_bounds<Fp32>(s, 5);
+    check_root_bounds<Fp64>(s, 6);
+  }
+}
+
 // Rays at a sphere from all around, at radii and distances from tiny to huge: the reprojected
 // point's bound reaches the true sphere, the offset origin is outside it, and a ray leaving
 // outwards misses the sphere's coincident twin.
