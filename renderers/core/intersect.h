@@ -198,12 +198,14 @@ RAYLAB_HD RAYLAB_INLINE SurfacePoint<typename P::Real> sphere_point(
   const Vec3<T> centre{T(sphere.x), T(sphere.y), T(sphere.z)};
   const T radius = T(sphere.w);
   Vec3<T> local = (ray.origin - centre) + ray.dir * t;
-  local = local * (radius / length(local));
-  const Vec3<T> a = abs3(local);
+  // One length for the scale to the radius and the normal (the scale in one rounding, r / |q|,
+  // which the bound counts).
+  const T len = length(local);
   SurfacePoint<T> s;
+  s.normal = local * (T(1) / len);
+  local = local * (radius / len);
   s.p = local + centre;
-  s.error = a * gamma_bound<T>(5) + abs3(s.p) * gamma_bound<T>(1);
-  s.normal = normalize(local);
+  s.error = abs3(local) * gamma_bound<T>(5) + abs3(s.p) * gamma_bound<T>(1);
   return s;
 }
 
