@@ -135,6 +135,13 @@ TEST(Spawning, CoplanarNeighboursAreNotHitDouble) {
   for (float d : {0.0f, 1e3f, 1e5f}) check_floor<Fp64>(d, 2);
 }
 
+// Spheres from tiny to huge, at and far from the origin: the paper's ground sphere among them.
+const Vec4f kTestSpheres[] = {{0, 0, 0, 1},
+                              {3, -2, 5, 1e-4f},
+                              {1e5f, 1e5f, 1e5f, 1},
+                              {0, -10004, 20, 10000},
+                              {1e4f, 2e4f, -3e4f, 1e3f}};
+
 // The bounds of both roots of a ray/sphere hold the true root of the equation the code solves,
 // |f + t d|^2 = r^2 with |d| = 1 and f = o - c exact, computed in long double from the same
 // float inputs: for rays from outside aimed at and grazing the sphere, from inside it towards
@@ -201,8 +208,7 @@ void check_root_bounds(const Vec4f& s, uint32_t seed) {
 }
 
 TEST(Spawning, SphereRootBoundsHoldTheTrueRoots) {
-  for (const Vec4f& s : {Vec4f{0, 0, 0, 1}, Vec4f{3, -2, 5, 1e-4f}, Vec4f{1e5f, 1e5f, 1e5f, 1},
-                         Vec4f{0, -10004, 20, 10000}, Vec4f{1e4f, 2e4f, -3e4f, 1e3f}}) {
+  for (const Vec4f& s : kTestSpheres) {
     check_root_bounds<Fp32>(s, 5);
     check_root_bounds<Fp64>(s, 6);
   }
@@ -262,8 +268,7 @@ void check_sphere(const Vec4f& s, uint32_t seed) {
 }
 
 TEST(Spawning, CoincidentSpheresDoNotShadowEachOther) {
-  for (const Vec4f& s : {Vec4f{0, 0, 0, 1}, Vec4f{3, -2, 5, 1e-4f}, Vec4f{1e5f, 1e5f, 1e5f, 1},
-                         Vec4f{0, -10004, 20, 10000}, Vec4f{1e4f, 2e4f, -3e4f, 1e3f}}) {
+  for (const Vec4f& s : kTestSpheres) {
     check_sphere<Fp32>(s, 3);
     check_sphere<Fp64>(s, 4);
   }
