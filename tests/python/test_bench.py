@@ -201,7 +201,6 @@ def test_commit_against_itself_is_within_budget(history):
     out = os.path.join(h.root, "self")
     p = h.bench(h.spec, "--ref", c["base"], "--ref", c["base"], "-o", out, *h.common())
     assert p.returncode == 0
-    assert "cached" in p.stderr  # the first test built it
     assert os.path.exists(os.path.join(out, f"{c['base']}.json"))
     assert os.path.exists(os.path.join(out, f"{c['base']}.2.json"))
     assert "REGRESSION" not in p.stdout
@@ -211,6 +210,9 @@ def test_commit_against_itself_is_within_budget(history):
     p = h.bench(h.spec, "--ref", c["base"], "--ref", c["base"], "-o", out, "--resume",
                 *h.common())
     assert p.returncode == 0 and "point 1/2 round 1/2" not in p.stderr  # nothing run again
+    # Built once, by the first call here (or by an earlier test): found in the cache now,
+    # whatever order the tests run in.
+    assert "cached" in p.stderr
 
 
 def test_bisect_finds_the_slow_commit_and_resumes(history):
