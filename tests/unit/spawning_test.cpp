@@ -135,6 +135,12 @@ TEST(Spawning, CoplanarNeighboursAreNotHitDouble) {
   for (float d : {0.0f, 1e3f, 1e5f}) check_floor<Fp64>(d, 2);
 }
 
+// A direction uniform on the sphere, in the test's precision.
+template <typename T>
+Vec3<T> random_direction(std::normal_distribution<double>& g, std::mt19937& rng) {
+  return normalize(Vec3<T>(T(g(rng)), T(g(rng)), T(g(rng))));
+}
+
 // Spheres from tiny to huge, at and far from the origin: the paper's ground sphere among them.
 const Vec4f kTestSpheres[] = {{0, 0, 0, 1},
                               {3, -2, 5, 1e-4f},
@@ -159,7 +165,7 @@ void check_root_bounds(const Vec4f& s, uint32_t seed) {
   uint64_t roots = 0, far_roots = 0;
   LD worst = 0;
   for (int i = 0; i < 4000; ++i) {
-    const Vec3<T> dir = normalize(Vec3<T>(T(g(rng)), T(g(rng)), T(g(rng))));
+    const Vec3<T> dir = random_direction<T>(g, rng);
     const Vec3<T> side = normalize(cross(dir, Vec3<T>(T(0.3), T(1), T(0.2))));
     Ray<T> ray;
     // From outside (1.5-30 radii) aimed at the sphere, or from inside (0-0.999 radii) or on it,
@@ -167,8 +173,9 @@ void check_root_bounds(const Vec4f& s, uint32_t seed) {
     const double where = unit(rng);
     const double dist = where < 0.4 ? 1.5 + 30 * unit(rng) : where < 0.8 ? 0.999 * unit(rng) : 1;
     ray.origin = c - dir * (r * T(dist));
-    ray.dir = where < 0.4 ? normalize(c + side * (r * T(unit(rng))) - ray.origin) : dir;
-    if (where >= 0.6 && where < 0.8) ray.dir = normalize(Vec3<T>(T(g(rng)), T(g(rng)), T(g(rng))));
+    ray.dir = where < 0.4                   ? normalize(c + side * (r * T(unit(rng))) - ray.origin)
+              : where < 0.6 || where >= 0.8 ? dir
+                                            : random_direction<T>(g, rng);
     const LD fx = LD(ray.origin.x) - LD(c.x), fy = LD(ray.origin.y) - LD(c.y),
              fz = LD(ray.origin.z) - LD(c.z);
     const LD dx = ray.dir.x, dy = ray.dir.y, dz = ray.dir.z;
@@ -226,7 +233,7 @@ void check_sphere(const Vec4f& s, uint32_t seed) {
   uint64_t hits = 0;
   for (int i = 0; i < 3000; ++i) {
     const Vec3<T> c(T(s.x), T(s.y), T(s.z));
-    const Vec3<T> dir = normalize(Vec3<T>(T(g(rng)), T(g(rng)), T(g(rng))));
+    const Vec3<T> dir = random_direction<T>(g, rng);
     // Aimed at the sphere, from 1.5 to 30 radii away, more or less grazing.
     const Vec3<T> side = normalize(cross(dir, Vec3<T>(T(0.3), T(1), T(0.2))));
     Ray<T> ray;
