@@ -7,7 +7,7 @@
 # cores, for reports/baselines/; this is for changes of a few percent on a 2-core machine.)
 # Usage: scripts/render-ab.sh ROUNDS "RAYLAB_A RAYLAB_B ..." RENDER_ARGS...
 #   e.g. scripts/render-ab.sh 30 ".spawn-base/build/cpu/raylab build/cpu/raylab" \
-#          --scene paper.json --variant cpu-bvh --width 320 --height 180 --spp 2 --depth 5
+#          --scene scenes/paper-benchmark.json --variant cpu-bvh --width 320 --height 180 --spp 2 --depth 5
 set -euo pipefail
 rounds=$1 builds=$2
 shift 2

@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
-# compute-sanitizer memcheck and racecheck on each CUDA variant, on small renders of the
-# paper's figure-1 scene and the benchmark scene, then on the experiment kernels that the
-# RAYLAB_* knobs select (docs/fast-variants.md), each on the benchmark scene they are compiled
-# for. Exits non-zero on any reported error.
+# compute-sanitizer memcheck and racecheck on every CUDA variant, on small renders of the paper's
+# figure-1 scene and the benchmark scene, then on the experiment kernels that the RAYLAB_* knobs
+# select (docs/fast-variants.md), each on the benchmark scene they are compiled for.
+# SANITIZE_VARIANTS, if set, is the list of variants instead, without the knob runs. Exits
+# non-zero on any reported error.
 # Usage: scripts/sanitize-gpu.sh [RAYLAB_BINARY]
 set -uo pipefail
 cd "$(dirname "$0")/.."
@@ -33,7 +34,8 @@ check() {
   fi
   rm -f "$log"
 }
-for variant in ${SANITIZE_VARIANTS:-cuda-baseline cuda-fixed cuda-iterative cuda-shared cuda-bvh}; do
+for variant in ${SANITIZE_VARIANTS:-cuda-baseline cuda-fixed cuda-iterative cuda-shared cuda-bvh \
+  cuda-bvh-general cuda-reference}; do
   for tool in memcheck racecheck; do
     for scene in scenes/paper-figure1.json scenes/paper-benchmark.json; do
       check "$tool" "$variant" "$scene" 3
