@@ -19,11 +19,20 @@ cmake --build --preset fuzz -j "$(nproc)" >"$dir/build.log" 2>&1 || { tail -40 "
 tail -1 "$dir/build.log"
 
 seed() {  # target, files...
-  local target=$1 f
+  local target=$1 f to
   shift
   mkdir -p "$dir/seeds/$target" "$dir/corpus/$target"
   for f in "$@"; do
-    [ -f "$f" ] && cp "$f" "$dir/seeds/$target/$(sha1sum "$f" | cut -c1-16)-$(basename "$f")"
+    [ -f "$f" ] || continue
+    to=$dir/seeds/$target/$(sha1sum "$f" | cut -c1-16)-$(basename "$f")
+    # The scene fuzzer resolves meshes from scenes/ (fuzz_checks.h), so the scenes of a folder
+    # below it get their mesh paths rewritten to match: as shipped, the hard scenes' meshes
+    # (../meshes/...) are not found from there and their seeds never reach the OBJ loader.
+    if [ "$target" = scene_json ]; then
+      sed 's#"\.\./meshes/#"meshes/#g' "$f" >"$to"
+    else
+      cp "$f" "$to"
+    fi
   done
   return 0
 }
