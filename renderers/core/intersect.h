@@ -28,7 +28,7 @@ enum class Query { Closest, Shadow };
 // ray leaving a sphere's coincident twin outwards has no far root ahead: no hit). Shadow rays
 // also need the root below t_max by more than its bound. The bound is computed only for a root
 // that passed the plain test, so a miss costs what it cost before.
-template <typename P, Query Q = Query::Closest>
+template <typename P, Query Q = Query::Closest, bool kQuickAccept = true>
 RAYLAB_HD RAYLAB_INLINE bool intersect_sphere(const Vec4f& sphere, const Ray<typename P::Real>& ray,
                                               bool far_only, typename P::Real t_max,
                                               typename P::Real* t_out) {
@@ -71,14 +71,27 @@ RAYLAB_HD RAYLAB_INLINE bool intersect_sphere(const Vec4f& sphere, const Ray<typ
   //   c = f.f - r^2: E_c = gamma6 (f.f + r^2); t = c / q: E = (E_c + |t| E_q) / (|q| - E_q) +
   //     gamma5 |t|, or no useful bound (huge) where |q| <= E_q.
   const T f1 = math_abs(f.x) + math_abs(f.y) + math_abs(f.z);
+  const T aq = math_abs(q);
+  const T e_c = gamma_bound<T>(6) * (ff + rr);
+  // Most roots lie far above their bound, and a test of a few products settles those (shadow
+  // rays meeting the paper's spheres take this way, 88% of the bounds in its frame): with
+  // K = 64 and S = |f|_1 + r, E_disc <= (2 gamma6 + gamma12^2) S^2, E_root <= sqrt(E_disc) +
+  // u root in either form and root <= r, so |q| >= S / 16 > K (gamma4 + u + 8.46e-4) S /
+  // (1 - K gamma3) makes |q| >= K E_q; with |c| >= K E_c that gives E <= |t| (2 / (K - 1) +
+  // gamma5) < |t| / 31 for t = c / q: the root passes, and a shadow root 1 + 1/16 times below
+  // t_max passes that test too. Whatever this accepts the full bound below accepts, with the
+  // same root (kQuickAccept = false is the full bound alone, for the test that checks that).
+  if (kQuickAccept && (near || swapped) && aq * T(16) >= f1 + math_abs(radius) &&
+      math_abs(c) >= T(64) * e_c && (Q != Query::Shadow || t * T(1.0625) < t_max)) {
+    *t_out = t;
+    return true;
+  }
   const T e_b = gamma_bound<T>(4) * f1;
   const T e_disc = gamma_bound<T>(6) * T(2) * math_abs(radius) * (f1 + math_abs(radius)) +
                    (gamma_bound<T>(12) * f1) * (gamma_bound<T>(12) * f1);
   const T e_root = disc >= T(2) * e_disc ? e_disc / root + Rounding<T>::u * root
                                          : math_sqrt(e_disc) + Rounding<T>::u * root;
-  const T aq = math_abs(q);
   const T e_q = e_b + e_root + gamma_bound<T>(3) * aq;
-  const T e_c = gamma_bound<T>(6) * (ff + rr);
   // The chosen root is c / q when it is the near one, or the far one after a swap.
   T chosen = t, e = e_q;
   if (near || swapped)

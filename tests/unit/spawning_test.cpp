@@ -221,6 +221,69 @@ TEST(Spawning, SphereRootBoundsHoldTheTrueRoots) {
   }
 }
 
+// The quick acceptance (a root far above its bound, tested without division) decides exactly
+// as the full bound does: the same hit or miss, the same root, for closest-hit and shadow
+// queries, with rays from far away, from just off the surface (where the quick test must give
+// way to the full one), from on it and from inside, and shadow limits near the root.
+template <typename P>
+void check_quick_acceptance(const Vec4f& s, uint32_t seed) {
+  using T = typename P::Real;
+  std::mt19937 rng(seed);
+  std::normal_distribution<double> g;
+  std::uniform_real_distribution<double> unit(0, 1);
+  const Vec3<T> c(T(s.x), T(s.y), T(s.z));
+  const T r = T(s.w);
+  uint64_t decisions = 0, far_hits = 0;
+  for (int i = 0; i < 20000; ++i) {
+    const Vec3<T> dir = random_direction<T>(g, rng);
+    const Vec3<T> side = normalize(cross(dir, Vec3<T>(T(0.3), T(1), T(0.2))));
+    // Distance of the origin from the centre in radii: far, just outside (1 + 1e-7 to 1 + 1e-2),
+    // on the surface, or inside.
+    const double where = unit(rng);
+    const double dist = where < 0.3   ? 1.5 + 30 * unit(rng)
+                        : where < 0.6 ? 1 + std::pow(10.0, -7 + 5 * unit(rng))
+                        : where < 0.8 ? 1
+                                      : 0.999 * unit(rng);
+    Ray<T> ray;
+    ray.origin = c - dir * (r * T(dist));
+    ray.dir = where < 0.6 ? normalize(c + side * (r * T(unit(rng))) - ray.origin)
+                          : random_direction<T>(g, rng);
+    for (bool far_only : {false, true}) {
+      T t_full, t_quick;
+      const bool full =
+          intersect_sphere<P, Query::Closest, false>(s, ray, far_only, T(3.0e38f), &t_full);
+      const bool quick_hit = intersect_sphere<P>(s, ray, far_only, T(3.0e38f), &t_quick);
+      ++decisions;
+      ASSERT_EQ(full, quick_hit) << "closest-hit decision, ray " << i << " from " << dist
+                                 << " radii, far_only " << far_only;
+      if (!full) continue;
+      ASSERT_EQ(t_full, t_quick) << "ray " << i;
+      far_hits += where < 0.3;
+      // Shadow limits from just above the root to twice it.
+      for (double above : {1e-6, 1e-4, 1e-3, 1e-2, 0.03, 0.05, 0.0625, 0.07, 1.0}) {
+        const T t_max = T(double(t_full) * (1 + above));
+        T ts_full = 0, ts_quick = 0;
+        const bool sf =
+            intersect_sphere<P, Query::Shadow, false>(s, ray, far_only, t_max, &ts_full);
+        const bool sq = intersect_sphere<P, Query::Shadow>(s, ray, far_only, t_max, &ts_quick);
+        ++decisions;
+        ASSERT_EQ(sf, sq) << "shadow decision at t_max = t (1 + " << above << "), ray " << i;
+        if (sf) ASSERT_EQ(ts_full, ts_quick) << "ray " << i;
+      }
+    }
+  }
+  std::printf("[ spawning ] %s sphere r %g at %g: %llu decisions, the same both ways\n", P::name,
+              double(r), double(length(c)), (unsigned long long)decisions);
+  EXPECT_GT(far_hits, 1000u);
+}
+
+TEST(Spawning, QuickRootAcceptanceDecidesAsTheFullBound) {
+  for (const Vec4f& s : kTestSpheres) {
+    check_quick_acceptance<Fp32>(s, 7);
+    check_quick_acceptance<Fp64>(s, 8);
+  }
+}
+
 // Rays at a sphere from all around, at radii and distances from tiny to huge: the reprojected
 // point's bound reaches the true sphere, the offset origin is outside it, and a ray leaving
 // outwards misses the sphere's coincident twin.
