@@ -202,21 +202,19 @@ inline bool wide_occluded(const SceneView& scene, const typename WideRay::Node* 
       const typename WideRay::Node& n = nodes[ref];
       uint32_t mask = box_ray.hits(n, entries);
       if (mask != 0) {
-        // Leaf children tested at once (an occluder ends the query); the nearest interior child
-        // next, the other interior ones deferred.
+        // Leaf children tested at once (an occluder ends the query), after the interior ones
+        // are sorted: the nearest interior child next, the others deferred. Testing the leaves
+        // together, not as the mask loop meets them, makes their scalar tests spill the
+        // traversal's vector registers once a node rather than once a leaf.
         uint32_t next = ~0u;
         float next_entry = 0;
+        uint32_t leaves[W];
+        uint32_t leaf_count = 0;
         for (; mask != 0; mask &= mask - 1) {
           const uint32_t k = uint32_t(__builtin_ctz(mask));
           const uint32_t c = n.child[k];
           if (bvh4_is_leaf(c)) {
-            const uint32_t first = bvh4_leaf_first(c), end = first + bvh4_leaf_count(c);
-            for (uint32_t i = first; i < end; ++i) {
-              float t;
-              if (BvhAccelT<Features>::template test_primitive<P, Query::Shadow>(
-                      scene, ray, prims[i], t_max, &t))
-                return true;
-            }
+            leaves[leaf_count++] = c;
           } else if (next == ~0u) {
             next = c;
             next_entry = entries[k];
@@ -226,6 +224,16 @@ inline bool wide_occluded(const SceneView& scene, const typename WideRay::Node* 
             next_entry = entries[k];
           } else {
             stack[sp++] = c;
+          }
+        }
+        for (uint32_t j = 0; j < leaf_count; ++j) {
+          const uint32_t first = bvh4_leaf_first(leaves[j]);
+          const uint32_t end = first + bvh4_leaf_count(leaves[j]);
+          for (uint32_t i = first; i < end; ++i) {
+            float t;
+            if (BvhAccelT<Features>::template test_primitive<P, Query::Shadow>(scene, ray, prims[i],
+                                                                               t_max, &t))
+              return true;
           }
         }
         if (next != ~0u) {
