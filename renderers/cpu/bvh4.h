@@ -199,6 +199,10 @@ inline bool wide_occluded(const SceneView& scene, const typename WideRay::Node* 
           return true;
       }
     } else {
+      // The box ray's lanes are read from memory at each node (an empty asm that may have
+      // changed them): held in registers instead, they are spilled and reloaded around every
+      // node's leaf tests, which need the vector registers for the scalar sphere test.
+      asm("" : "+m"(box_ray));
       const typename WideRay::Node& n = nodes[ref];
       uint32_t mask = box_ray.hits(n, entries);
       if (mask != 0) {
