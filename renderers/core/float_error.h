@@ -10,6 +10,7 @@
 #include <cstring>
 
 #include "hd.h"
+#include "precision.h"
 #include "vec.h"
 
 namespace raylab {
@@ -91,9 +92,12 @@ RAYLAB_HD RAYLAB_INLINE T next_float_down(T v) {
   return float_from_bits(bits);
 }
 
+// fabs, not v < 0 ? -v : v: the comparison compiles to a branch per coordinate on the host, on
+// signs as good as random per hit (six in sphere_point, three in offset_distance); fabs is one
+// AND. (They differ only on -0, which is 0 in every bound these feed.)
 template <typename T>
 RAYLAB_HD RAYLAB_INLINE Vec3<T> abs3(const Vec3<T>& v) {
-  return {v.x < T(0) ? -v.x : v.x, v.y < T(0) ? -v.y : v.y, v.z < T(0) ? -v.z : v.z};
+  return {math_abs(v.x), math_abs(v.y), math_abs(v.z)};
 }
 
 // A point computed with rounding, and a bound on each coordinate's error: the true point lies
