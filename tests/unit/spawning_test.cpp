@@ -148,6 +148,25 @@ const Vec4f kTestSpheres[] = {{0, 0, 0, 1},
                               {0, -10004, 20, 10000},
                               {1e4f, 2e4f, -3e4f, 1e3f}};
 
+// Random rays about one of kTestSpheres: its centre and radius in the test's precision, and the
+// draws the checks make from one seed.
+template <typename T>
+struct SphereRays {
+  SphereRays(const Vec4f& s, uint32_t seed) : rng(seed), c(T(s.x), T(s.y), T(s.z)), r(T(s.w)) {}
+  Vec3<T> direction() { return random_direction<T>(g, rng); }
+  double uniform() { return unit(rng); }
+  // A unit vector across dir, to aim off the centre with.
+  static Vec3<T> side(const Vec3<T>& dir) {
+    return normalize(cross(dir, Vec3<T>(T(0.3), T(1), T(0.2))));
+  }
+
+  std::mt19937 rng;
+  std::normal_distribution<double> g;
+  std::uniform_real_distribution<double> unit{0, 1};
+  const Vec3<T> c;
+  const T r;
+};
+
 // The bounds of both roots of a ray/sphere hold the true root of the equation the code solves,
 // |f + t d|^2 = r^2 with |d| = 1 and f = o - c exact, computed in long double from the same
 // float inputs: for rays from outside aimed at and grazing the sphere, from inside it towards
@@ -157,25 +176,25 @@ const Vec4f kTestSpheres[] = {{0, 0, 0, 1},
 template <typename P>
 void check_root_bounds(const Vec4f& s, uint32_t seed) {
   using T = typename P::Real;
-  std::mt19937 rng(seed);
-  std::normal_distribution<double> g;
-  std::uniform_real_distribution<double> unit(0, 1);
-  const Vec3<T> c(T(s.x), T(s.y), T(s.z));
-  const T r = T(s.w);
+  SphereRays<T> rays(s, seed);
+  const Vec3<T>& c = rays.c;
+  const T r = rays.r;
   uint64_t roots = 0, far_roots = 0;
   LD worst = 0;
   for (int i = 0; i < 4000; ++i) {
-    const Vec3<T> dir = random_direction<T>(g, rng);
-    const Vec3<T> side = normalize(cross(dir, Vec3<T>(T(0.3), T(1), T(0.2))));
+    const Vec3<T> dir = rays.direction();
+    const Vec3<T> side = SphereRays<T>::side(dir);
     Ray<T> ray;
     // From outside (1.5-30 radii) aimed at the sphere, or from inside (0-0.999 radii) or on it,
     // towards its centre or any way.
-    const double where = unit(rng);
-    const double dist = where < 0.4 ? 1.5 + 30 * unit(rng) : where < 0.8 ? 0.999 * unit(rng) : 1;
+    const double where = rays.uniform();
+    const double dist = where < 0.4   ? 1.5 + 30 * rays.uniform()
+                        : where < 0.8 ? 0.999 * rays.uniform()
+                                      : 1;
     ray.origin = c - dir * (r * T(dist));
-    ray.dir = where < 0.4                   ? normalize(c + side * (r * T(unit(rng))) - ray.origin)
+    ray.dir = where < 0.4 ? normalize(c + side * (r * T(rays.uniform())) - ray.origin)
               : where < 0.6 || where >= 0.8 ? dir
-                                            : random_direction<T>(g, rng);
+                                            : rays.direction();
     const LD fx = LD(ray.origin.x) - LD(c.x), fy = LD(ray.origin.y) - LD(c.y),
              fz = LD(ray.origin.z) - LD(c.z);
     const LD dx = ray.dir.x, dy = ray.dir.y, dz = ray.dir.z;
@@ -228,26 +247,24 @@ TEST(Spawning, SphereRootBoundsHoldTheTrueRoots) {
 template <typename P>
 void check_quick_acceptance(const Vec4f& s, uint32_t seed) {
   using T = typename P::Real;
-  std::mt19937 rng(seed);
-  std::normal_distribution<double> g;
-  std::uniform_real_distribution<double> unit(0, 1);
-  const Vec3<T> c(T(s.x), T(s.y), T(s.z));
-  const T r = T(s.w);
+  SphereRays<T> rays(s, seed);
+  const Vec3<T>& c = rays.c;
+  const T r = rays.r;
   uint64_t decisions = 0, far_hits = 0;
   for (int i = 0; i < 20000; ++i) {
-    const Vec3<T> dir = random_direction<T>(g, rng);
-    const Vec3<T> side = normalize(cross(dir, Vec3<T>(T(0.3), T(1), T(0.2))));
+    const Vec3<T> dir = rays.direction();
+    const Vec3<T> side = SphereRays<T>::side(dir);
     // Distance of the origin from the centre in radii: far, just outside (1 + 1e-7 to 1 + 1e-2),
     // on the surface, or inside.
-    const double where = unit(rng);
-    const double dist = where < 0.3   ? 1.5 + 30 * unit(rng)
-                        : where < 0.6 ? 1 + std::pow(10.0, -7 + 5 * unit(rng))
+    const double where = rays.uniform();
+    const double dist = where < 0.3   ? 1.5 + 30 * rays.uniform()
+                        : where < 0.6 ? 1 + std::pow(10.0, -7 + 5 * rays.uniform())
                         : where < 0.8 ? 1
-                                      : 0.999 * unit(rng);
+                                      : 0.999 * rays.uniform();
     Ray<T> ray;
     ray.origin = c - dir * (r * T(dist));
-    ray.dir = where < 0.6 ? normalize(c + side * (r * T(unit(rng))) - ray.origin)
-                          : random_direction<T>(g, rng);
+    ray.dir =
+        where < 0.6 ? normalize(c + side * (r * T(rays.uniform())) - ray.origin) : rays.direction();
     for (bool far_only : {false, true}) {
       T t_full, t_quick;
       const bool full =
