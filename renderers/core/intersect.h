@@ -74,9 +74,9 @@ RAYLAB_HD RAYLAB_INLINE bool intersect_sphere(const Vec4f& sphere, const Ray<typ
   const T aq = math_abs(q);
   const T e_c = gamma_bound<T>(6) * (ff + rr);
   // Most roots lie far above their bound, and a test of a few products settles those (shadow
-  // rays meeting the paper's spheres take this way, 88% of the bounds in its frame): with
-  // K = 64 and S = |f|_1 + r, E_disc <= (2 gamma6 + gamma12^2) S^2, E_root <= sqrt(E_disc) +
-  // u root in either form and root <= r, so |q| >= S / 16 > K (gamma4 + u + 8.46e-4) S /
+  // rays meeting the paper's spheres take this way, all but 67 of 392 thousand in its frame).
+  // With K = 64 and S = |f|_1 + r, E_disc <= (2 gamma6 + gamma12^2) S^2, E_root <= sqrt(E_disc)
+  // + u root in either form and root <= r, so |q| >= S / 16 > K (gamma4 + u + 8.46e-4) S /
   // (1 - K gamma3) makes |q| >= K E_q; with |c| >= K E_c that gives E <= |t| (2 / (K - 1) +
   // gamma5) < |t| / 31 for t = c / q: the root passes, and a shadow root 1 + 1/16 times below
   // t_max passes that test too. Whatever this accepts the full bound below accepts, with the

@@ -189,15 +189,19 @@ inline bool wide_occluded(const SceneView& scene, const typename WideRay::Node* 
   uint32_t sp = 0;
   uint32_t ref = 0;
   alignas(32) float entries[W];
+  const auto leaf_occludes = [&](uint32_t leaf) {
+    const uint32_t first = bvh4_leaf_first(leaf), end = first + bvh4_leaf_count(leaf);
+    for (uint32_t k = first; k < end; ++k) {
+      float t;
+      if (BvhAccelT<Features>::template test_primitive<P, Query::Shadow>(scene, ray, prims[k],
+                                                                         t_max, &t))
+        return true;
+    }
+    return false;
+  };
   for (;;) {
     if (bvh4_is_leaf(ref)) {
-      const uint32_t first = bvh4_leaf_first(ref), end = first + bvh4_leaf_count(ref);
-      for (uint32_t k = first; k < end; ++k) {
-        float t;
-        if (BvhAccelT<Features>::template test_primitive<P, Query::Shadow>(scene, ray, prims[k],
-                                                                           t_max, &t))
-          return true;
-      }
+      if (leaf_occludes(ref)) return true;
     } else {
       // The box ray's lanes are read from memory at each node (an empty asm that may have
       // changed them): held in registers instead, they are spilled and reloaded around every
@@ -230,16 +234,8 @@ inline bool wide_occluded(const SceneView& scene, const typename WideRay::Node* 
             stack[sp++] = c;
           }
         }
-        for (uint32_t j = 0; j < leaf_count; ++j) {
-          const uint32_t first = bvh4_leaf_first(leaves[j]);
-          const uint32_t end = first + bvh4_leaf_count(leaves[j]);
-          for (uint32_t i = first; i < end; ++i) {
-            float t;
-            if (BvhAccelT<Features>::template test_primitive<P, Query::Shadow>(scene, ray, prims[i],
-                                                                               t_max, &t))
-              return true;
-          }
-        }
+        for (uint32_t j = 0; j < leaf_count; ++j)
+          if (leaf_occludes(leaves[j])) return true;
         if (next != ~0u) {
           ref = next;
           continue;

@@ -307,19 +307,17 @@ TEST(Spawning, QuickRootAcceptanceDecidesAsTheFullBound) {
 template <typename P>
 void check_sphere(const Vec4f& s, uint32_t seed) {
   using T = typename P::Real;
-  std::mt19937 rng(seed);
-  std::normal_distribution<double> g;
-  std::uniform_real_distribution<double> unit(0, 1);
+  SphereRays<T> rays(s, seed);
+  const Vec3<T>& c = rays.c;
+  const T r = rays.r;
   uint64_t hits = 0;
   for (int i = 0; i < 3000; ++i) {
-    const Vec3<T> c(T(s.x), T(s.y), T(s.z));
-    const Vec3<T> dir = random_direction<T>(g, rng);
+    const Vec3<T> dir = rays.direction();
     // Aimed at the sphere, from 1.5 to 30 radii away, more or less grazing.
-    const Vec3<T> side = normalize(cross(dir, Vec3<T>(T(0.3), T(1), T(0.2))));
+    const Vec3<T> side = SphereRays<T>::side(dir);
     Ray<T> ray;
-    const T r = T(s.w);
-    ray.origin = c - dir * (r * T(1.5 + 30 * unit(rng))) + side * (r * T(unit(rng)));
-    ray.dir = normalize(c + side * (r * T(0.999 * unit(rng))) - ray.origin);
+    ray.origin = c - dir * (r * T(1.5 + 30 * rays.uniform())) + side * (r * T(rays.uniform()));
+    ray.dir = normalize(c + side * (r * T(0.999 * rays.uniform())) - ray.origin);
     T t;
     if (!intersect_sphere<P>(s, ray, false, T(3.0e38f), &t)) continue;
     ++hits;
