@@ -16,8 +16,9 @@ tree is refused for --bisect and measured as WORKTREE (its diff hash in the head
 The builds go to one cache per module run (shared by the tests: base, c1, c2, c3, broken and
 one WORKTREE build in all); ccache's own cache is the user's, so a second run of the module
 compiles little. The CPU here is shared and noisy, so the time budget and the bisect threshold
-are 25% (100% for the bisect): far below the 500% that c2 adds, far above what noise does to a
-median.
+are both 100%: far below the 500% that c2 adds, above what noise does to a median (a clean CI
+run once measured the same commit 44% slower against itself on one 48x27 point, when the
+budget was 25%).
 """
 
 from __future__ import annotations
@@ -153,7 +154,7 @@ def history(tmp_path_factory):
     with open(h.spec, "w", encoding="utf-8") as f:
         json.dump(SPEC, f)
     with open(h.budget, "w", encoding="utf-8") as f:
-        json.dump({"time_pct": 25}, f)
+        json.dump({"time_pct": 100}, f)
     return h
 
 
