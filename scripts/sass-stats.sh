@@ -11,7 +11,7 @@ obj=${1:-build/gpu/renderers/CMakeFiles/raylab_cuda.dir/cuda/cuda_bvh.cu.o}
 command -v cuobjdump >/dev/null || { echo "sass-stats: cuobjdump not found" >&2; exit 1; }
 cuobjdump -sass "$obj" | awk '
   /Function :/ { name = $3; order[++n] = name; next }
-  /^ +\/\*[0-9a-f]{4,}\*\// {
+  /^ +\/\*[0-9a-f]+\*\// {
     instr[name]++
     if ($0 ~ /BRA/) bra[name]++
     if ($0 ~ /BSSY/) bssy[name]++
