@@ -15,9 +15,13 @@ if [ -d .device-debs ]; then
   source scripts/use-device-debs.sh
 fi
 # RAYLAB_DEMO_PRESET: another build preset (the device session's `gpu`, whose build it reuses).
+# RAYLAB_DEMO_BIN: a raylab built already (the device session's carried one): no build.
 preset=${RAYLAB_DEMO_PRESET:-default}
-scripts/build.sh "$preset"
-bin=build/$preset/raylab
+bin=${RAYLAB_DEMO_BIN:-}
+if [ -z "$bin" ]; then
+  scripts/build.sh "$preset"
+  bin=build/$preset/raylab
+fi
 "$bin" info
 spec=experiments/specs/quick.json
 if "$bin" info --json | /usr/bin/python3 -c 'import json,sys; sys.exit(0 if json.load(sys.stdin)["gpus"]["devices"] else 1)'; then

@@ -5,6 +5,8 @@
 # most 8 files). Images (PFM, PNG) stay behind; results JSON and Markdown come back.
 # Usage: [RAYLAB_GIT_COMMIT=<commit>] scripts/device-session.sh STEP[:SECONDS] ...
 #   (the device's copy of the tree may carry an older .git: name the commit being measured)
+#   Carry .prebuilt (scripts/make-device-prebuilt.sh) and the steps that need only the raylab
+#   binary (demo, specialisation, source-profiles, ...) skip the build where it runs there.
 #   check            build, GPU tests, paper-table2 for the CUDA variants, compare (gpu-check.sh)
 #   quick-tests      build, then the GPU tests, four at a time but the profiler's one at a time
 #                    (CUPTI profiles one process at a time): about a third of check's time
@@ -69,9 +71,29 @@ mkdir -p "$out"
 
 . scripts/use-device-debs.sh >/dev/null
 
+# A raylab built elsewhere for sm_90 (scripts/make-device-prebuilt.sh, carried as .prebuilt):
+# used by the steps that need the raylab binary alone, where it runs here; else they build.
+prebuilt=
+if [ -x .prebuilt/raylab ]; then
+  if .prebuilt/raylab info >"$out/prebuilt-info.txt" 2>&1; then
+    prebuilt=$PWD/.prebuilt/raylab bin=$prebuilt
+    # Its per-line profiles read the code from the tree it was built in: that path, here.
+    root=$(cat .prebuilt/source-root 2>/dev/null || true)
+    if [ -n "$root" ] && [ ! -e "$root" ]; then
+      mkdir -p "$(dirname "$root")" && ln -s "$PWD" "$root" ||
+        echo "device-session: could not link $root here: per-line code text will be missing"
+    fi
+    echo "device-session: using the carried .prebuilt/raylab (commit $(cat .prebuilt/commit 2>/dev/null))"
+  else
+    echo "device-session: the carried .prebuilt/raylab does not run here; building instead:"
+    tail -n 3 "$out/prebuilt-info.txt"
+  fi
+fi
+
 ensure_built() {
   # A tree configured without the tests (source-smoke, ensure_raylab) is configured again with
-  # them: the steps that call this run ctest.
+  # them: the steps that call this run ctest. Their steps use the tree's own raylab.
+  bin=build/gpu/raylab
   [ -x "$bin" ] && grep -q '^BUILD_TESTING:BOOL=ON' build/gpu/CMakeCache.txt 2>/dev/null &&
     cmake --build --preset gpu -j "$(nproc)" >/dev/null 2>&1 && return 0
   { cmake --preset gpu -DBUILD_TESTING=ON && cmake --build --preset gpu -j "$(nproc)"; } \
@@ -134,17 +156,20 @@ run_step() {  # name, directory for its logs
     probe-in-ncu) ensure_built "$dir" && OUT=$dir scripts/probes/probe-in-ncu.sh "$bin" ;;
     probe-restack) ensure_built "$dir" && OUT=$dir scripts/probes/probe-restack.sh "$bin" ;;
     probe-capacity) ensure_built "$dir" && OUT=$dir scripts/probes/probe-l2-capacity.sh "$bin" ;;
-    demo) # Without the tests: demo.sh builds every target of the preset it is given.
-      { cmake --preset gpu -DBUILD_TESTING=OFF && cmake --build --preset gpu -j "$(nproc)"; } \
-        >"$dir/build.log" 2>&1 || { tail -n 30 "$dir/build.log"; return 1; }
+    demo) # Without the tests: demo.sh builds every target of the preset it is given, or runs
+      # the carried binary.
+      if [ -z "$prebuilt" ]; then
+        { cmake --preset gpu -DBUILD_TESTING=OFF && cmake --build --preset gpu -j "$(nproc)"; } \
+          >"$dir/build.log" 2>&1 || { tail -n 30 "$dir/build.log"; return 1; }
+      fi
       # The image's Debian python has no numpy or matplotlib; its own python3 has both. FLIP's
       # wheel (.device-debs/wheels) goes beside it, in a folder of its own.
       local py; py=$(command -v python3)
       "$py" -m pip install -q --no-index --no-deps --target /tmp/raylab-site \
         --find-links .device-debs/wheels flip-evaluator==1.7 ||
         echo "device-session: flip-evaluator not installed: the report will say FLIP is missing"
-      PYTHONPATH=/tmp/raylab-site RAYLAB_PYTHON=$py RAYLAB_DEMO_PRESET=gpu scripts/demo.sh ||
-        return 1
+      PYTHONPATH=/tmp/raylab-site RAYLAB_PYTHON=$py RAYLAB_DEMO_PRESET=gpu \
+        RAYLAB_DEMO_BIN=$prebuilt scripts/demo.sh || return 1
       cp out/quick-gpu.json "$dir"/ && cp out/report/*.md "$dir"/ &&
         cp out/report/report.html "$dir"/ ;;
     bench-table2) ensure_raylab "$dir" && bench_repo 0a9792b || return 1
@@ -210,6 +235,7 @@ SPEC
 # raylab bench needs only the raylab target of this tree (the commits it measures are built in
 # its own cache).
 ensure_raylab() {
+  [ -n "$prebuilt" ] && return 0
   [ -x "$bin" ] && cmake --build --preset gpu --target raylab -j "$(nproc)" >/dev/null 2>&1 &&
     return 0
   { cmake --preset gpu && cmake --build --preset gpu --target raylab -j "$(nproc)"; } \
@@ -233,7 +259,7 @@ bench_repo() {
   return 1
 }
 
-export bin
+export bin prebuilt
 export -f run_step ensure_built ensure_raylab bench_repo
 summary=()
 for arg in "$@"; do
