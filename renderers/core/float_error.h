@@ -8,6 +8,10 @@
 
 #include <cstdint>
 #include <cstring>
+#include <type_traits>
+#if defined(__SSE2__) && !defined(__CUDA_ARCH__)
+#include <emmintrin.h>
+#endif
 
 #include "hd.h"
 #include "precision.h"
@@ -119,15 +123,61 @@ RAYLAB_HD RAYLAB_INLINE T offset_distance(const Vec3<T>& n, const Vec3<T>& error
 
 // The origin of a ray leaving p on the side of the unit normal n: p + d n, each coordinate then
 // rounded one step further away from p, so the sum's own rounding cannot bring it back into the
-// error box (pbrt-v4's OffsetRayOrigin, with the side chosen by the caller).
+// error box (pbrt-v4's OffsetRayOrigin, with the side chosen by the caller). This is the
+// definition; on x86 hosts, float points take offset_origin_sse below, which gives the same bits.
 template <typename T>
-RAYLAB_HD RAYLAB_INLINE Vec3<T> offset_origin(const Vec3<T>& p, const Vec3<T>& n, T d) {
+RAYLAB_HD RAYLAB_INLINE Vec3<T> offset_origin_scalar(const Vec3<T>& p, const Vec3<T>& n, T d) {
   const Vec3<T> offset = n * d;
   Vec3<T> o = p + offset;
   o.x = offset.x > T(0) ? next_float_up(o.x) : (offset.x < T(0) ? next_float_down(o.x) : o.x);
   o.y = offset.y > T(0) ? next_float_up(o.y) : (offset.y < T(0) ? next_float_down(o.y) : o.y);
   o.z = offset.z > T(0) ? next_float_up(o.z) : (offset.z < T(0) ? next_float_down(o.z) : o.z);
   return o;
+}
+
+#if defined(__SSE2__) && !defined(__CUDA_ARCH__)
+// offset_origin_scalar for float, the three coordinates in one SSE register and no branch: on
+// the host the scalar form compiled to about 60 instructions and six data-dependent branches a
+// call (one per shading point and bounce: reports/baselines/spawn-cost-cpu-xeon-2core.md). The
+// step of one float away from p is +1 or -1 on the bit pattern: +1 where o and the offset have
+// the same sign (away from zero), -1 where they differ (towards it); an o of +-0 first takes the
+// offset's sign, so its step goes to the offset's side. No step where the offset is +-0, where
+// o is NaN, or where it is infinite and the step would go beyond (an infinity stepped towards
+// zero is the largest float, as in the scalar form). tests/unit/spawning_test.cpp holds it to
+// the scalar form, bit for bit.
+RAYLAB_FORCE_INLINE Vec3<float> offset_origin_sse(const Vec3<float>& p, const Vec3<float>& n,
+                                                  float d) {
+  const __m128 offset = _mm_mul_ps(_mm_setr_ps(n.x, n.y, n.z, 0.0f), _mm_set1_ps(d));
+  const __m128i o = _mm_castps_si128(_mm_add_ps(_mm_setr_ps(p.x, p.y, p.z, 0.0f), offset));
+  const __m128i off = _mm_castps_si128(offset);
+  const __m128i zero = _mm_setzero_si128(), sign = _mm_set1_epi32(INT32_MIN);
+  const __m128i exponent = _mm_set1_epi32(0x7f800000);
+  const __m128i o_is_zero = _mm_cmpeq_epi32(_mm_slli_epi32(o, 1), zero);
+  const __m128i signed_o = _mm_or_si128(_mm_andnot_si128(o_is_zero, o),
+                                        _mm_and_si128(o_is_zero, _mm_and_si128(off, sign)));
+  const __m128i step =
+      _mm_or_si128(_mm_srai_epi32(_mm_xor_si128(signed_o, off), 31), _mm_set1_epi32(1));
+  const __m128i magnitude = _mm_andnot_si128(sign, o);
+  const __m128i beyond_infinity =
+      _mm_and_si128(_mm_cmpeq_epi32(magnitude, exponent), _mm_cmpgt_epi32(step, zero));
+  const __m128i keep =
+      _mm_or_si128(_mm_or_si128(_mm_cmpeq_epi32(_mm_slli_epi32(off, 1), zero), beyond_infinity),
+                   _mm_cmpgt_epi32(magnitude, exponent));  // NaN
+  const __m128i stepped = _mm_add_epi32(signed_o, step);
+  const __m128 r =
+      _mm_castsi128_ps(_mm_or_si128(_mm_and_si128(keep, o), _mm_andnot_si128(keep, stepped)));
+  alignas(16) float out[4];
+  _mm_store_ps(out, r);
+  return {out[0], out[1], out[2]};
+}
+#endif
+
+template <typename T>
+RAYLAB_HD RAYLAB_INLINE Vec3<T> offset_origin(const Vec3<T>& p, const Vec3<T>& n, T d) {
+#if defined(__SSE2__) && !defined(__CUDA_ARCH__)
+  if constexpr (std::is_same_v<T, float>) return offset_origin_sse(p, n, d);
+#endif
+  return offset_origin_scalar(p, n, d);
 }
 
 }  // namespace raylab

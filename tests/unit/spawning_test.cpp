@@ -38,6 +38,46 @@ TEST(FloatSteps, NextFloatUpAndDown) {
   }
 }
 
+#if defined(__SSE2__)
+// The host's SSE offset_origin gives offset_origin_scalar's bits (any NaN for a NaN): on signed
+// zeros, coordinates
+// that the offset does not move, the smallest and largest floats, denormals, NaN and -inf, and
+// on a million random points, normals and distances across every exponent.
+TEST(FloatSteps, SseOffsetOriginIsTheScalarOne) {
+  const float specials[] = {0.0f,    -0.0f,    1.0f, -1.0f, 1e-45f, -1e-45f,  1e-38f, -1e-38f,
+                            3.4e38f, -3.4e38f, 1e5f, -1e5f, 0.5f,   -2.5e-3f, NAN,    -INFINITY};
+  // A NaN's payload is whichever operand of p + offset the compiler put first: any NaN is one.
+  const auto same = [](float a, float b) {
+    return float_bits(a) == float_bits(b) || (std::isnan(a) && std::isnan(b));
+  };
+  const auto same_bits = [&](const Vec3f& a, const Vec3f& b) {
+    return same(a.x, b.x) && same(a.y, b.y) && same(a.z, b.z);
+  };
+  int checked = 0;
+  for (float px : specials)
+    for (float nx : specials)
+      for (float d : {0.0f, 1e-45f, 1e-7f, 1.0f, 1e30f}) {
+        const Vec3f p{px, -px, 1.0f}, n{nx, 0.0f, -nx};
+        ASSERT_TRUE(same_bits(offset_origin_sse(p, n, d), offset_origin_scalar(p, n, d)))
+            << "p.x " << px << " n.x " << nx << " d " << d;
+        ++checked;
+      }
+  std::mt19937 rng(7);
+  std::uniform_real_distribution<float> unit(-1.0f, 1.0f);
+  std::uniform_int_distribution<int> exponent(-60, 60);
+  for (int i = 0; i < 1000000; ++i) {
+    const auto draw = [&] { return std::ldexp(unit(rng), exponent(rng)); };
+    const Vec3f p{draw(), draw(), draw()};
+    const Vec3f n = normalize(Vec3f{unit(rng), unit(rng), unit(rng)});
+    const float d = std::ldexp(std::fabs(unit(rng)), exponent(rng) - 20);
+    ASSERT_TRUE(same_bits(offset_origin_sse(p, n, d), offset_origin_scalar(p, n, d)))
+        << "draw " << i;
+    ++checked;
+  }
+  EXPECT_EQ(checked, 16 * 16 * 5 + 1000000);
+}
+#endif
+
 // The true distance (long double) of a float point from a triangle's plane, along the unit
 // normal n of the triangle.
 LD plane_distance(const Vec3f& a, const Vec3f& b, const Vec3f& c, LD px, LD py, LD pz) {
