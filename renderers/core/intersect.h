@@ -82,7 +82,8 @@ RAYLAB_HD RAYLAB_INLINE bool intersect_sphere(const Vec4f& sphere, const Ray<typ
   // t_max passes that test too. Whatever this accepts the full bound below accepts, with the
   // same root (kQuickAccept = false is the full bound alone, for the test that checks that).
   if (kQuickAccept && (near || swapped) && aq * T(16) >= f1 + math_abs(radius) &&
-      math_abs(c) >= T(64) * e_c && (Q != Query::Shadow || t * T(1.0625) < t_max)) {
+      math_abs(c) >= (T(64) * gamma_bound<T>(6)) * (ff + rr) &&
+      (Q != Query::Shadow || t * T(1.0625) < t_max)) {
     *t_out = t;
     return true;
   }
@@ -205,7 +206,7 @@ RAYLAB_HD RAYLAB_INLINE bool intersect_triangle(const Vec3f& a, const Vec3f& b, 
 // (|q| + |c|), is for a matrix; for the paper's ground sphere, 1e4 from its centre, it would
 // double the offset for nothing.)
 template <typename P>
-RAYLAB_HD RAYLAB_INLINE SurfacePoint<typename P::Real> sphere_point(
+RAYLAB_HD RAYLAB_FORCE_INLINE SurfacePoint<typename P::Real> sphere_point(
     const Vec4f& sphere, const Ray<typename P::Real>& ray, typename P::Real t) {
   using T = typename P::Real;
   const Vec3<T> centre{T(sphere.x), T(sphere.y), T(sphere.z)};
