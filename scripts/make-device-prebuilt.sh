@@ -8,9 +8,8 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 dir=build/prebuilt-gpu
-cmake -S . -B "$dir" -G Ninja -DCMAKE_BUILD_TYPE=Release -DRAYLAB_ENABLE_CUDA=ON \
-  -DRAYLAB_CUDA_ARCHITECTURES=90 -DBUILD_TESTING=OFF -DCMAKE_DISABLE_FIND_PACKAGE_embree=ON \
-  >/dev/null
+# The device's own preset (gpu), in a folder of its own, without the tests and Embree.
+cmake --preset gpu -B "$dir" -DBUILD_TESTING=OFF -DCMAKE_DISABLE_FIND_PACKAGE_embree=ON >/dev/null
 cmake --build "$dir" --target raylab -j "$(nproc)"
 mkdir -p .prebuilt
 cp "$dir/raylab" .prebuilt/raylab

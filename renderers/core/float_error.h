@@ -9,7 +9,9 @@
 #include <cstdint>
 #include <cstring>
 #include <type_traits>
+// Host code compiled for x86 with SSE2 (every x86-64 build); never the device's.
 #if defined(__SSE2__) && !defined(__CUDA_ARCH__)
+#define RAYLAB_HOST_SSE2 1
 #include <emmintrin.h>
 #endif
 
@@ -135,7 +137,7 @@ RAYLAB_HD RAYLAB_INLINE Vec3<T> offset_origin_scalar(const Vec3<T>& p, const Vec
   return o;
 }
 
-#if defined(__SSE2__) && !defined(__CUDA_ARCH__)
+#ifdef RAYLAB_HOST_SSE2
 // offset_origin_scalar for float, the three coordinates in one SSE register and no branch: on
 // the host the scalar form compiled to about 60 instructions and six data-dependent branches a
 // call (one per shading point and bounce: reports/baselines/spawn-cost-cpu-xeon-2core.md). The
@@ -174,7 +176,7 @@ RAYLAB_FORCE_INLINE Vec3<float> offset_origin_sse(const Vec3<float>& p, const Ve
 
 template <typename T>
 RAYLAB_HD RAYLAB_INLINE Vec3<T> offset_origin(const Vec3<T>& p, const Vec3<T>& n, T d) {
-#if defined(__SSE2__) && !defined(__CUDA_ARCH__)
+#ifdef RAYLAB_HOST_SSE2
   if constexpr (std::is_same_v<T, float>) return offset_origin_sse(p, n, d);
 #endif
   return offset_origin_scalar(p, n, d);

@@ -81,6 +81,10 @@ RAYLAB_HD RAYLAB_INLINE bool intersect_sphere(const Vec4f& sphere, const Ray<typ
   // gamma5) < |t| / 31 for t = c / q: the root passes, and a shadow root 1 + 1/16 times below
   // t_max passes that test too. Whatever this accepts the full bound below accepts, with the
   // same root (kQuickAccept = false is the full bound alone, for the test that checks that).
+  // |c| >= 64 E_c is written with 64 g(6) as one constant: the same decision (64 is a power of
+  // two), and the host then computes e_c only for the full bound below (callgrind: 2 M fewer
+  // instructions a paper frame, reports/baselines/spawn-cost-cpu-xeon-2core.md). e_c stays
+  // above: declared below, sm_90's cuda-bvh leaf loops gained an instruction.
   if (kQuickAccept && (near || swapped) && aq * T(16) >= f1 + math_abs(radius) &&
       math_abs(c) >= (T(64) * gamma_bound<T>(6)) * (ff + rr) &&
       (Q != Query::Shadow || t * T(1.0625) < t_max)) {

@@ -38,11 +38,10 @@ TEST(FloatSteps, NextFloatUpAndDown) {
   }
 }
 
-#if defined(__SSE2__)
+#ifdef RAYLAB_HOST_SSE2
 // The host's SSE offset_origin gives offset_origin_scalar's bits (any NaN for a NaN): on signed
-// zeros, coordinates
-// that the offset does not move, the smallest and largest floats, denormals, NaN and -inf, and
-// on a million random points, normals and distances across every exponent.
+// zeros, coordinates that the offset does not move, the smallest and largest floats, denormals,
+// NaN and -inf, and on a million random points, normals and distances across every exponent.
 TEST(FloatSteps, SseOffsetOriginIsTheScalarOne) {
   const float specials[] = {0.0f,    -0.0f,    1.0f, -1.0f, 1e-45f, -1e-45f,  1e-38f, -1e-38f,
                             3.4e38f, -3.4e38f, 1e5f, -1e5f, 0.5f,   -2.5e-3f, NAN,    -INFINITY};
