@@ -9,6 +9,7 @@
 #include <cstdlib>
 #include <map>
 #include <mutex>
+#include <optional>
 #include <set>
 #include <tuple>
 #include <utility>
@@ -17,6 +18,7 @@
 #include "profiling/cupti_api.h"
 #include "profiling/gpu_devices.h"
 #include "profiling/metrics_collector.h"
+#include "profiling/occupancy.h"
 #include "renderers/core/stopwatch.h"
 
 #ifdef RAYLAB_HAVE_CUPTI
@@ -64,6 +66,7 @@ nlohmann::json collect_source_profile(const std::function<void()>&, const Source
   return {{"sass", unavailable_part(reason)},
           {"sampling", unavailable_part(reason)},
           {"check", unavailable_part(reason)},
+          {"launches", unavailable_part(reason)},
           {"kernels", nlohmann::json::array()}};
 }
 
@@ -222,6 +225,28 @@ SassPass run_sass_pass(const cupti::Api& a, const std::function<void()>& work) {
     out.part = unavailable_part(cupti::error_message(a, "cuptiDeviceGetChipName", r));
     return out;
   }
+  // Every SASS metric the chip offers, recorded in the profile: which counters a cause could
+  // use is then read off a profile, not guessed.
+  nlohmann::json available = nlohmann::json::array();
+  {
+    CUpti_SassMetrics_GetNumOfMetrics_Params count{};
+    count.structSize = CUpti_SassMetrics_GetNumOfMetrics_Params_STRUCT_SIZE;
+    count.pChipName = chip.pChipName;
+    if (a.cuptiSassMetricsGetNumOfMetrics(&count) == CUPTI_SUCCESS && count.numOfMetrics > 0) {
+      std::vector<CUpti_SassMetrics_MetricDetails> list(count.numOfMetrics);
+      CUpti_SassMetrics_GetMetrics_Params get{};
+      get.structSize = CUpti_SassMetrics_GetMetrics_Params_STRUCT_SIZE;
+      get.pChipName = chip.pChipName;
+      get.numOfMetrics = list.size();
+      get.pMetricsList = list.data();
+      if (a.cuptiSassMetricsGetMetrics(&get) == CUPTI_SUCCESS)
+        for (const CUpti_SassMetrics_MetricDetails& m : list)
+          if (m.pMetricName)
+            available.push_back(
+                {{"name", m.pMetricName},
+                 {"description", m.pMetricDescription ? m.pMetricDescription : ""}});
+    }
+  }
   std::vector<CUpti_SassMetrics_Config> configs;
   std::map<uint64_t, std::string> name_of;
   std::vector<std::string> configured, unsupported;
@@ -340,6 +365,7 @@ SassPass run_sass_pass(const cupti::Api& a, const std::function<void()>& work) {
               {"reason", ""},
               {"metrics", configured},
               {"unsupported", unsupported},
+              {"available", available},
               {"records", n},
               {"instructions", out.records.size()},
               {"dropped_records", dropped},
@@ -606,6 +632,179 @@ SamplingPass run_sampling_pass(const cupti::Api& a, const std::function<void()>&
 }
 
 // ---------------------------------------------------------------------------------------------
+// Launch shapes: each kernel's grid, block and dynamic shared memory as launched, then its
+// registers, local memory and occupancy, for the advisor's occupancy and local-memory causes.
+// Driver-API callbacks around the plain frame see every launch, the runtime's included (they
+// end in cuLaunchKernel or cuLaunchKernelEx).
+
+struct LaunchShape {
+  CUfunction function = nullptr;
+  uint32_t grid[3] = {0, 0, 0}, block[3] = {0, 0, 0};
+  uint32_t dynamic_shared = 0;
+  uint64_t launches = 0;
+  bool varied = false;  // a later launch of the same kernel had another shape
+};
+struct LaunchStore {
+  std::mutex mutex;
+  std::map<std::string, LaunchShape> by_symbol;
+};
+LaunchStore& launch_store() {
+  static LaunchStore store;
+  return store;
+}
+
+template <class Params>
+LaunchShape shape_of_launch(const Params& p) {
+  LaunchShape s;
+  s.function = p.f;
+  s.grid[0] = p.gridDimX, s.grid[1] = p.gridDimY, s.grid[2] = p.gridDimZ;
+  s.block[0] = p.blockDimX, s.block[1] = p.blockDimY, s.block[2] = p.blockDimZ;
+  s.dynamic_shared = p.sharedMemBytes;
+  return s;
+}
+template <class Params>
+LaunchShape shape_of_launch_ex(const Params& p) {
+  LaunchShape s;
+  s.function = p.f;
+  if (!p.config) return s;
+  const CUlaunchConfig& c = *p.config;
+  s.grid[0] = c.gridDimX, s.grid[1] = c.gridDimY, s.grid[2] = c.gridDimZ;
+  s.block[0] = c.blockDimX, s.block[1] = c.blockDimY, s.block[2] = c.blockDimZ;
+  s.dynamic_shared = c.sharedMemBytes;
+  return s;
+}
+
+void CUPTIAPI on_launch(void*, CUpti_CallbackDomain domain, CUpti_CallbackId cbid,
+                        const void* data) {
+  if (domain != CUPTI_CB_DOMAIN_DRIVER_API) return;
+  const auto* cb = static_cast<const CUpti_CallbackData*>(data);
+  if (cb->callbackSite != CUPTI_API_ENTER || !cb->symbolName || !cb->functionParams) return;
+  LaunchShape s;
+  switch (cbid) {
+    case CUPTI_DRIVER_TRACE_CBID_cuLaunchKernel:
+      s = shape_of_launch(*static_cast<const cuLaunchKernel_params*>(cb->functionParams));
+      break;
+    case CUPTI_DRIVER_TRACE_CBID_cuLaunchKernel_ptsz:
+      s = shape_of_launch(*static_cast<const cuLaunchKernel_ptsz_params*>(cb->functionParams));
+      break;
+    case CUPTI_DRIVER_TRACE_CBID_cuLaunchKernelEx:
+      s = shape_of_launch_ex(*static_cast<const cuLaunchKernelEx_params*>(cb->functionParams));
+      break;
+    case CUPTI_DRIVER_TRACE_CBID_cuLaunchKernelEx_ptsz:
+      s = shape_of_launch_ex(*static_cast<const cuLaunchKernelEx_ptsz_params*>(cb->functionParams));
+      break;
+    default:
+      return;
+  }
+  LaunchStore& store = launch_store();
+  std::lock_guard<std::mutex> lock(store.mutex);
+  LaunchShape& seen = store.by_symbol[cb->symbolName];
+  if (seen.launches == 0) {
+    seen = s;
+  } else if (!std::equal(s.block, s.block + 3, seen.block) ||
+             s.dynamic_shared != seen.dynamic_shared) {
+    seen.varied = true;
+  }
+  ++seen.launches;
+}
+
+// Runs `work` with the launch callbacks on; "" or why no shape could be taken.
+std::string capture_launches(const cupti::Api& a, const std::function<void()>& work) {
+  {
+    LaunchStore& store = launch_store();
+    std::lock_guard<std::mutex> lock(store.mutex);
+    store.by_symbol.clear();
+  }
+  CUpti_SubscriberHandle subscriber = nullptr;
+  std::string error;
+  if (auto r = a.cuptiSubscribe(&subscriber, &on_launch, nullptr); r != CUPTI_SUCCESS) {
+    error = cupti::error_message(a, "cuptiSubscribe (launch shapes)", r);
+  } else {
+    for (CUpti_CallbackId id :
+         {CUPTI_DRIVER_TRACE_CBID_cuLaunchKernel, CUPTI_DRIVER_TRACE_CBID_cuLaunchKernel_ptsz,
+          CUPTI_DRIVER_TRACE_CBID_cuLaunchKernelEx, CUPTI_DRIVER_TRACE_CBID_cuLaunchKernelEx_ptsz})
+      if (auto r = a.cuptiEnableCallback(1, subscriber, CUPTI_CB_DOMAIN_DRIVER_API, id);
+          r != CUPTI_SUCCESS && error.empty())
+        error = cupti::error_message(a, "cuptiEnableCallback (kernel launch)", r);
+  }
+  work();
+  cudaDeviceSynchronize();
+  if (subscriber) a.cuptiUnsubscribe(subscriber);
+  return error;
+}
+
+template <class Fn>
+Fn* driver_entry(const char* name) {
+  void* fn = nullptr;
+  cudaDriverEntryPointQueryResult query{};
+  if (cudaGetDriverEntryPointByVersion(name, &fn, 12000, cudaEnableDefault, &query) !=
+          cudaSuccess ||
+      query != cudaDriverEntryPointSuccess)
+    return nullptr;
+  return reinterpret_cast<Fn*>(fn);
+}
+
+// The captured shapes with each kernel's resources and occupancy, by symbol.
+std::map<std::string, nlohmann::json> launch_resources(int device) {
+  std::map<std::string, nlohmann::json> out;
+  using GetAttribute = CUresult(int*, CUfunction_attribute, CUfunction);
+  using MaxBlocks = CUresult(int*, CUfunction, int, size_t);
+  auto* get_attribute = driver_entry<GetAttribute>("cuFuncGetAttribute");
+  auto* max_blocks = driver_entry<MaxBlocks>("cuOccupancyMaxActiveBlocksPerMultiprocessor");
+  cudaDeviceProp prop{};
+  const bool have_prop = cudaGetDeviceProperties(&prop, device) == cudaSuccess;
+  SmLimits sm;
+  if (have_prop) {
+    sm.max_threads = static_cast<uint32_t>(prop.maxThreadsPerMultiProcessor);
+    sm.max_blocks = static_cast<uint32_t>(prop.maxBlocksPerMultiProcessor);
+    sm.registers = static_cast<uint32_t>(prop.regsPerMultiprocessor);
+    sm.shared_bytes = static_cast<uint32_t>(prop.sharedMemPerMultiprocessor);
+    sm.reserved_shared_per_block = static_cast<uint32_t>(prop.reservedSharedMemPerBlock);
+    sm.warp_size = static_cast<uint32_t>(prop.warpSize);
+  }
+  LaunchStore& store = launch_store();
+  std::lock_guard<std::mutex> lock(store.mutex);
+  for (const auto& [symbol, s] : store.by_symbol) {
+    const uint32_t threads = s.block[0] * s.block[1] * s.block[2];
+    nlohmann::json j = {{"grid", {s.grid[0], s.grid[1], s.grid[2]}},
+                        {"block", {s.block[0], s.block[1], s.block[2]}},
+                        {"threads_per_block", threads},
+                        {"dynamic_shared_bytes", s.dynamic_shared},
+                        {"launches", s.launches},
+                        {"shapes_varied", s.varied}};
+    auto attribute = [&](CUfunction_attribute which) -> std::optional<int> {
+      int v = 0;
+      if (!get_attribute || !s.function || get_attribute(&v, which, s.function) != CUDA_SUCCESS)
+        return std::nullopt;
+      return v;
+    };
+    const auto regs = attribute(CU_FUNC_ATTRIBUTE_NUM_REGS);
+    const auto local = attribute(CU_FUNC_ATTRIBUTE_LOCAL_SIZE_BYTES);
+    const auto shared = attribute(CU_FUNC_ATTRIBUTE_SHARED_SIZE_BYTES);
+    const auto max_threads = attribute(CU_FUNC_ATTRIBUTE_MAX_THREADS_PER_BLOCK);
+    auto opt = [](const std::optional<int>& v) {
+      return v ? nlohmann::json(*v) : nlohmann::json(nullptr);
+    };
+    j["registers_per_thread"] = opt(regs);
+    j["local_bytes_per_thread"] = opt(local);
+    j["static_shared_bytes"] = opt(shared);
+    j["max_threads_per_block"] = opt(max_threads);
+    if (regs && shared && have_prop) {
+      KernelResources k{threads, static_cast<uint32_t>(*regs),
+                        static_cast<uint32_t>(*shared) + s.dynamic_shared};
+      j["occupancy"] = to_json(theoretical_occupancy(k, sm));
+    }
+    int blocks = 0;
+    if (max_blocks && s.function &&
+        max_blocks(&blocks, s.function, static_cast<int>(threads), s.dynamic_shared) ==
+            CUDA_SUCCESS)
+      j["cuda_active_blocks"] = blocks;
+    out[symbol] = std::move(j);
+  }
+  return out;
+}
+
+// ---------------------------------------------------------------------------------------------
 // PC to line.
 
 class Correlator {
@@ -722,6 +921,7 @@ nlohmann::json collect_source_profile(const std::function<void()>& work,
     doc["sass"] = unavailable_part(reason);
     doc["sampling"] = unavailable_part(reason);
     doc["check"] = unavailable_part(reason);
+    doc["launches"] = unavailable_part(reason);
     return doc;
   };
   // Before any CUPTI call: without a driver some of them crash (docs/cupti-metrics.md, 5).
@@ -743,6 +943,19 @@ nlohmann::json collect_source_profile(const std::function<void()>& work,
   work();
   cudaDeviceSynchronize();
   const double frame_ms = ms_since(plain_start);
+
+  // One more, with the launch callbacks on: each kernel's launch shape and resources.
+  std::map<std::string, nlohmann::json> launches;
+  if (std::string e = capture_launches(*a, work); !e.empty()) {
+    doc["launches"] = unavailable_part(e);
+  } else {
+    int device = 0;
+    cudaGetDevice(&device);
+    launches = launch_resources(device);
+    doc["launches"] = {{"status", launches.empty() ? "unavailable" : "ok"},
+                       {"reason", launches.empty() ? "no kernel launch was seen" : ""},
+                       {"kernels", launches.size()}};
+  }
 
   std::vector<PcRecord> records;
   std::vector<std::string> sass_metrics;
@@ -799,7 +1012,11 @@ nlohmann::json collect_source_profile(const std::function<void()>& work,
     doc["check"] = {{"status", "not requested"}};
   }
 
-  for (const KernelSourceProfile& k : kernels) doc["kernels"].push_back(to_json(k));
+  for (const KernelSourceProfile& k : kernels) {
+    nlohmann::json j = to_json(k);
+    if (auto it = launches.find(k.function); it != launches.end()) j["launch"] = it->second;
+    doc["kernels"].push_back(std::move(j));
+  }
   if (!correlate.missing_cubins().empty()) {
     std::string crcs;
     for (uint64_t c : correlate.missing_cubins())

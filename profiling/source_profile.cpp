@@ -54,6 +54,7 @@ nlohmann::json line_json(const LineProfile& l, const KernelSourceProfile& k) {
           {"line", l.line},
           {"code", l.code ? nlohmann::json(*l.code) : nlohmann::json(nullptr)},
           {"pcs", l.pcs},
+          {"pc_offsets", l.pc_offsets},
           {"counters", l.counters},
           {"derived",
            {{"inst_share", optional_json(f.inst_share)},
@@ -93,6 +94,8 @@ LineProfile line_from_json(const nlohmann::json& j, const std::string& where) {
   l.line = get_field<uint32_t>(j, "line", where);
   if (j.contains("code") && j["code"].is_string()) l.code = j["code"].get<std::string>();
   l.pcs = get_field<uint32_t>(j, "pcs", where);
+  if (j.contains("pc_offsets"))  // profiles before the advisor have none
+    l.pc_offsets = get_field<std::vector<uint64_t>>(j, "pc_offsets", where);
   l.counters = get_field<std::map<std::string, uint64_t>>(j, "counters", where);
   l.samples = get_field<uint64_t>(j, "samples", where);
   if (j.contains("stalls"))
@@ -117,9 +120,22 @@ std::string pct(const std::optional<double>& v) {
 }  // namespace
 
 const std::vector<std::string>& source_sass_metrics() {
-  static const std::vector<std::string> names = {kInst,    kThreadInst,     kPredOn,  kDivergent,
-                                                 kUniform, kGlobalRequests, kSectors, kSectorsIdeal,
-                                                 kShared,  kSharedIdeal};
+  static const std::vector<std::string> names = {
+      kInst, kThreadInst, kPredOn, kDivergent, kUniform, kGlobalRequests, kSectors, kSectorsIdeal,
+      kShared, kSharedIdeal,
+      // What the advisor's causes read (docs/advisor.md), where the chip's SASS API has them:
+      // fp64 work and conversions (threads), the local memory of spills and stacks, global and
+      // shared traffic by direction (warp instructions).
+      "smsp__sass_thread_inst_executed_op_dadd_pred_on",
+      "smsp__sass_thread_inst_executed_op_dmul_pred_on",
+      "smsp__sass_thread_inst_executed_op_dfma_pred_on",
+      "smsp__sass_thread_inst_executed_op_conversion_pred_on",
+      "smsp__sass_inst_executed_op_local_ld", "smsp__sass_inst_executed_op_local_st",
+      "smsp__sass_inst_executed_op_global_ld", "smsp__sass_inst_executed_op_global_st",
+      "smsp__sass_inst_executed_op_global_red", "smsp__sass_inst_executed_op_global_atom",
+      "smsp__sass_inst_executed_op_shared_ld", "smsp__sass_inst_executed_op_shared_st",
+      "smsp__sass_sectors_mem_local", "smsp__sass_sectors_mem_global_op_ld",
+      "smsp__sass_sectors_mem_global_op_st"};
   return names;
 }
 
@@ -221,6 +237,7 @@ std::vector<KernelSourceProfile> aggregate_by_line(
     // tables need no special case for a counter a line never touched.
     for (auto& [where, entry] : b.lines) {
       entry.first.pcs = static_cast<uint32_t>(entry.second.size());
+      entry.first.pc_offsets.assign(entry.second.begin(), entry.second.end());
       for (const auto& [name, total] : b.k.totals) entry.first.counters.try_emplace(name, 0);
       if (read_code) entry.first.code = read_code(entry.first.file, entry.first.line);
       b.k.lines.push_back(std::move(entry.first));

@@ -42,6 +42,9 @@ struct LineProfile {
   uint32_t line = 0;
   std::optional<std::string> code;
   uint32_t pcs = 0;
+  // The line's instructions, as offsets in their function: the advisor reads their opcodes
+  // from the binary's SASS (the same cubin), offline.
+  std::vector<uint64_t> pc_offsets;
   std::map<std::string, uint64_t> counters;
   uint64_t samples = 0;
   std::map<std::string, uint64_t> stalls;

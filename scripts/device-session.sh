@@ -29,6 +29,10 @@
 #                    per-line check on cuda-fixed, cuda-iterative, cuda-bvh)
 #   source-profiles  raylab profile --source on the paper's workload for cuda-fixed,
 #                    cuda-iterative and cuda-bvh, and cuda-bvh --against cuda-bvh-general
+#   advisor-profiles raylab profile --source on the paper's workload for cuda-baseline and
+#                    cuda-shared (source-profiles has the other four), cuda-bvh against
+#                    cuda-bvh-general at 1 spp too, and experiments/specs/advisor-pairs.json (the
+#                    six variants' kernel times): what raylab advise is checked against
 #   source-smoke     the raylab target alone (no tests), then raylab profile --source
 #                    --calibration and cuda-fixed at 640x360: the collector's first look, cheap
 #   validate-source  scripts/validate-source.sh (per-line counters against ncu's source page)
@@ -141,6 +145,17 @@ run_step() {  # name, directory for its logs
       "$ncu_bin" --metrics gpu__time_duration.sum "$bin" profile --source --calibration \
         >"$dir/under-ncu.log" 2>&1
       echo "under ncu: exit $? (expected 1): $(grep 'raylab: error' "$dir/under-ncu.log")"
+      return $rc ;;
+    advisor-profiles) ensure_raylab "$dir" || return 1
+      local paper=(--scene scenes/paper-benchmark.json --width 1280 --height 720 --depth 5)
+      local v rc=0
+      for v in cuda-baseline cuda-shared; do
+        "$bin" profile --source "${paper[@]}" --spp 5 --variant "$v" \
+          --json "$dir/source-$v.json" || rc=1
+      done
+      "$bin" profile --source "${paper[@]}" --spp 1 --variant cuda-bvh --against cuda-bvh-general \
+        --top 25 --json "$dir/source-cuda-bvh-1spp.json" || rc=1
+      "$bin" run experiments/specs/advisor-pairs.json -o "$dir/advisor-pairs.json" --force || rc=1
       return $rc ;;
     source-smoke) { cmake --preset gpu -DBUILD_TESTING=OFF && cmake --build --preset gpu \
         --target raylab -j "$(nproc)"; } >"$dir/build.log" 2>&1 || { tail -n 30 "$dir/build.log"; return 1; }
