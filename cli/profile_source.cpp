@@ -8,6 +8,7 @@
 
 #include "cli/command.h"
 #include "experiments/environment.h"
+#include "profiling/advisor.h"
 #include "profiling/gpu_devices.h"
 #include "profiling/nvtx.h"
 #include "profiling/source_calibration.h"
@@ -112,6 +113,10 @@ void print_profile(const nlohmann::json& doc, const std::string& kernel_name, si
   std::printf("\nkernel %s: top %zu lines by %s\n", k.name.c_str(), top,
               k.samples ? "PC samples" : "instructions");
   std::fputs(format_top_lines(k, top).c_str(), stdout);
+  std::printf("\nkernel %s: findings by estimated gain (raylab advise, docs/advisor.md)\n",
+              k.name.c_str());
+  const nlohmann::json& launch = pick_kernel(doc, kernel_name).value("launch", nlohmann::json());
+  std::fputs(format_findings(advise_kernel(k, launch), 5).c_str(), stdout);
 }
 
 // One variant's source profile in this process (the cubins were captured at its start).

@@ -403,10 +403,9 @@ void dependent_loads(const KernelSourceProfile& k, std::vector<Candidate>& out) 
     c.finding.bound = true;
     c.claims.push_back({i, "long_scoreboard", 1.0});
     c.finding.evidence_amount = ratio(double(waits), double(k.samples));
-    c.finding.lines.push_back(finding_line(
-        l, {{"long_scoreboard_samples", waits},
-            {"global_loads", count(l.counters, kGlobalLd)},
-            {"local_loads", count(l.counters, kLocalLd)}}));
+    c.finding.lines.push_back(finding_line(l, {{"long_scoreboard_samples", waits},
+                                               {"global_loads", count(l.counters, kGlobalLd)},
+                                               {"local_loads", count(l.counters, kLocalLd)}}));
     c.finding.evidence = {
         {"long_scoreboard_share_of_kernel", ratio(double(waits), double(k.samples))},
         {"long_scoreboard_share_of_line", ratio(double(waits), double(l.samples))}};
@@ -583,22 +582,39 @@ std::vector<KernelAdvice> advise_profile(const nlohmann::json& profile, const st
   return out;
 }
 
+namespace {
+
+nlohmann::json kernel_advice_json(const KernelAdvice& k, size_t top) {
+  nlohmann::json findings = nlohmann::json::array();
+  for (size_t i = 0; i < k.findings.size() && i < top; ++i)
+    findings.push_back(finding_json(k.findings[i], i + 1));
+  return {{"name", k.name},
+          {"function", k.function},
+          {"samples", k.samples},
+          {"launch", k.launch},
+          {"findings", findings},
+          {"findings_total", k.findings.size()},
+          {"not_evaluated", k.not_evaluated}};
+}
+
+}  // namespace
+
+nlohmann::json advice_for_kernels(const nlohmann::json& kernels, size_t top) {
+  nlohmann::json out = nlohmann::json::array();
+  for (const nlohmann::json& kj : kernels) {
+    nlohmann::json k = kernel_advice_json(
+        advise_kernel(kernel_source_profile_from_json(kj), kj.value("launch", nlohmann::json())),
+        top);
+    k.erase("launch");  // the kernel's own record has it
+    out.push_back(std::move(k));
+  }
+  return out;
+}
+
 nlohmann::json advice_json(const nlohmann::json& profile, const std::vector<KernelAdvice>& advice,
                            size_t top, const std::string& profile_file) {
   nlohmann::json kernels = nlohmann::json::array();
-  for (const KernelAdvice& k : advice) {
-    nlohmann::json findings = nlohmann::json::array();
-    for (size_t i = 0; i < k.findings.size() && i < top; ++i)
-      findings.push_back(finding_json(k.findings[i], i + 1));
-    nlohmann::json launch = k.launch;
-    kernels.push_back({{"name", k.name},
-                       {"function", k.function},
-                       {"samples", k.samples},
-                       {"launch", launch},
-                       {"findings", findings},
-                       {"findings_total", k.findings.size()},
-                       {"not_evaluated", k.not_evaluated}});
-  }
+  for (const KernelAdvice& k : advice) kernels.push_back(kernel_advice_json(k, top));
   return {{"schema", "raylab-advice"},
           {"schema_version", 1},
           {"profile", profile_file},

@@ -63,6 +63,11 @@ struct KernelAdvice {
 std::vector<KernelAdvice> advise_profile(const nlohmann::json& profile, const std::string& what);
 KernelAdvice advise_kernel(const KernelSourceProfile& k, const nlohmann::json& launch);
 
+// The `advice` part of a source profile: per kernel of `kernels` (a profile's "kernels" array)
+// its top findings, as the advice document has them. Written by the collector into every
+// profile, so a report shows the findings without running the advisor.
+nlohmann::json advice_for_kernels(const nlohmann::json& kernels, size_t top);
+
 // The advice document (docs/results-schema.md, "Advice schema"): `top` findings a kernel.
 nlohmann::json advice_json(const nlohmann::json& profile, const std::vector<KernelAdvice>& advice,
                            size_t top, const std::string& profile_file);

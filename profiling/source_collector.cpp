@@ -11,10 +11,12 @@
 #include <mutex>
 #include <optional>
 #include <set>
+#include <stdexcept>
 #include <tuple>
 #include <utility>
 #include <vector>
 
+#include "profiling/advisor.h"
 #include "profiling/cupti_api.h"
 #include "profiling/gpu_devices.h"
 #include "profiling/metrics_collector.h"
@@ -47,6 +49,7 @@ nlohmann::json unavailable_part(const std::string& reason) {
 // Stall reasons as CUPTI names them carry this prefix; ncu's source view drops it.
 constexpr std::string_view kStallPrefix = "smsp__pcsamp_warps_issue_stalled_";
 constexpr std::string_view kNotIssuedSuffix = "_not_issued";
+constexpr size_t kAdviceFindings = 5;  // a kernel's findings a profile carries
 
 }  // namespace
 
@@ -1022,6 +1025,13 @@ nlohmann::json collect_source_profile(const std::function<void()>& work,
     for (uint64_t c : correlate.missing_cubins())
       crcs += (crcs.empty() ? "" : ", ") + std::to_string(c);
     doc["missing_cubins"] = crcs;
+  }
+  // The advisor's top findings per kernel (profiling/advisor.h), from what was just measured.
+  // A failure here must not cost the measured profile: it is recorded instead.
+  try {
+    doc["advice"] = advice_for_kernels(doc["kernels"], kAdviceFindings);
+  } catch (const std::exception& e) {
+    doc["advice"] = {{"error", e.what()}};
   }
   const double sass_ms = doc["sass"].value("frame_ms", 0.0);
   const double sampling_ms = doc["sampling"].value("frame_ms", 0.0);
