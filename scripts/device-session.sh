@@ -59,6 +59,9 @@
 #   accuracy-tests   build, then the GPU tests of issue 22: the spawning hard cases on every CUDA
 #                    variant (SpawningCase, LightOnTheSurface, the agreement cases), cuda-reference
 #                    against reference (CudaReference), and the fp64 check of the SASS
+#   accuracy-prebuilt  the same GPU tests from a carried .prebuilt/raylab_tests_gpu (built here
+#                    by scripts/make-device-prebuilt.sh --tests): no build on the device
+#   source-tests-prebuilt  the source profiler's GPU tests from the carried test binary
 #   spawn-cost       cuda-bvh (and cpu-bvh on the 16 cores) on the paper's workload, built from
 #                    .spawn-base/ (the tree without the spawning change, main by default:
 #                    carry it after scripts/make-spawn-base.sh) and from this tree, alternating
@@ -217,6 +220,13 @@ SPEC
       local tests=$?
       ctest -R cuda_fp64_check --output-on-failure || return 1
       return $tests ;;
+    accuracy-prebuilt) [ -x .prebuilt/raylab_tests_gpu ] ||
+        { echo "no .prebuilt/raylab_tests_gpu: scripts/make-device-prebuilt.sh --tests"; return 1; }
+      .prebuilt/raylab_tests_gpu --gtest_brief=1 \
+        --gtest_filter='*SpawningCase*:*LightOnTheSurface*:*CudaAgreement*:*CudaReference*' ;;
+    source-tests-prebuilt) [ -x .prebuilt/raylab_tests_gpu ] ||
+        { echo "no .prebuilt/raylab_tests_gpu: scripts/make-device-prebuilt.sh --tests"; return 1; }
+      .prebuilt/raylab_tests_gpu --gtest_filter='*SourceProfile*' ;;
     spawn-cost) ensure_raylab "$dir" || return 1
       [ -f .spawn-base/COMMIT ] || { echo "no .spawn-base/: scripts/make-spawn-base.sh, carry it"; return 1; }
       echo "before: $(cat .spawn-base/COMMIT)"
