@@ -39,6 +39,7 @@ constexpr double kMinShareOfKernel = 0.01;    // of the kernel's sectors or wave
 constexpr double kDivergentShare = 0.01;      // of the kernel's branch targets
 constexpr double kDependentLoadShare = 0.03;  // of the kernel's samples, on one line
 constexpr double kFixedBelow = 0.1;           // evidence left after a fix, as a share
+constexpr double kMinorGain = 0.005;          // a stand-alone estimate under this: not listed
 constexpr size_t kLinesShown = 8;
 
 enum Cause : size_t {
@@ -563,7 +564,15 @@ KernelAdvice advise_kernel(const KernelSourceProfile& k, const nlohmann::json& l
   std::stable_sort(cs.begin(), cs.end(), [](const Candidate& a, const Candidate& b) {
     return a.finding.gain.value_or(0) > b.finding.gain.value_or(0);
   });
-  for (Candidate& c : cs) out.findings.push_back(std::move(c.finding));
+  for (Candidate& c : cs) {
+    // Evidence without the time to match (an uncoalesced line its warps seldom wait on) is
+    // counted, not listed: it would bury the findings worth fixing.
+    if (c.finding.gain && c.finding.standalone_gain < kMinorGain) {
+      ++out.minor_findings;
+      continue;
+    }
+    out.findings.push_back(std::move(c.finding));
+  }
   return out;
 }
 
@@ -594,6 +603,7 @@ nlohmann::json kernel_advice_json(const KernelAdvice& k, size_t top) {
           {"launch", k.launch},
           {"findings", findings},
           {"findings_total", k.findings.size()},
+          {"minor_findings", k.minor_findings},
           {"not_evaluated", k.not_evaluated}};
 }
 
@@ -629,7 +639,7 @@ nlohmann::json advice_json(const nlohmann::json& profile, const std::vector<Kern
 std::string format_findings(const KernelAdvice& k, size_t top) {
   std::string out;
   char buf[512];
-  std::snprintf(buf, sizeof buf, "  %-4s %-30s %9s  %-34s %s\n", "rank", "cause", "est. gain",
+  std::snprintf(buf, sizeof buf, "  %-4s %-47s %9s  %-34s %s\n", "rank", "cause", "est. gain",
                 "where", "evidence");
   out += buf;
   for (size_t i = 0; i < k.findings.size() && i < top; ++i) {
@@ -645,11 +655,14 @@ std::string format_findings(const KernelAdvice& k, size_t top) {
       evidence += (evidence.empty() ? "" : ", ") + key + " " +
                   (v.is_number_float() ? fmt("%.3g", v.get<double>()) : v.dump());
     }
-    std::snprintf(buf, sizeof buf, "  %-4zu %-30s %9s  %-34s %s\n", i + 1, cause_of(f.cause).title,
+    std::snprintf(buf, sizeof buf, "  %-4zu %-47s %9s  %-34s %s\n", i + 1, cause_of(f.cause).title,
                   gain.c_str(), where.c_str(), evidence.c_str());
     out += buf;
   }
   if (k.findings.empty()) out += "  (no finding)\n";
+  if (k.minor_findings)
+    out += "  and " + std::to_string(k.minor_findings) +
+           " minor findings (each under 0.5% of the kernel's samples)\n";
   for (const auto& [cause, why] : k.not_evaluated)
     out += "  not evaluated: " + cause + ": " + why + "\n";
   return out;

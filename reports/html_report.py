@@ -33,6 +33,7 @@ import numpy as np
 
 import flip_errors
 import images
+import source_report
 import tables
 import units
 from images import ImageError, read_pfm, srgb_encode  # noqa: F401  (the old names, for callers)
@@ -746,6 +747,7 @@ def write_html(results: Results, table_list: list[tables.Table], charts: list[di
         flip_note = (f"mean FLIP and FLIP maps not computed: {flip_errors.INSTALL_HINT}"
                      if with_images else None)
     items = anomalies(results, opts, flip_note, comparison, against)
+    items += source_report.finding_anomalies(results)
     cache: dict[str, str] = {}
     shown: set[str] = set()
     gallery = Gallery(results, report_dir, flip_state, metric).section()

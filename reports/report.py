@@ -168,6 +168,7 @@ def run(argv: list[str]) -> int:
                                       (f"FLIP not computed: {flip_errors.INSTALL_HINT}"
                                        if any(r.raw.get("image") for r in results.records)
                                        else None), comparison, against)
+        items += source_report.finding_anomalies(results)
         preamble = ["## Anomalies", ""] + ([f"- **{k}**: {t}" for k, t in items] or ["- none"])
         path = os.path.join(out, "tables.md")
         with open(path, "w", encoding="utf-8") as f:

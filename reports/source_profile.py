@@ -90,10 +90,36 @@ class Kernel:
 
 
 @dataclass
+class Finding:
+    """One of the advisor's findings (docs/advisor.md) as a profile's `advice` holds it."""
+    rank: int
+    cause: str
+    title: str
+    lines: list[dict[str, Any]]  # file, line, code, samples
+    gain: float | None           # a share of the kernel's time; None without PC samples
+    standalone_gain: float | None
+    bound: bool
+    model: str
+    advice: str
+    evidence: dict[str, Any]
+
+
+@dataclass
 class Profile:
     path: str
     raw: dict[str, Any]
     kernels: list[Kernel]
+    # The advisor's findings per kernel, by function (or name) as the profile's `advice` has
+    # them; empty for a profile written before the advisor. `advice_error` when it failed.
+    advice: dict[str, list[Finding]] = field(default_factory=dict)
+    advice_error: str | None = None
+
+    def findings(self, kernel: Kernel) -> list[Finding] | None:
+        """The kernel's findings, or None when the profile carries no advice for it."""
+        for key in (kernel.function, kernel.name):
+            if key and key in self.advice:
+                return self.advice[key]
+        return None
 
     def text(self, key: str) -> str:
         v = self.raw.get(key)
@@ -275,6 +301,59 @@ def _named(path: str, fn):
         raise SourceProfileError(msg if msg.startswith(path) else f"{path}: {msg}") from None
 
 
+def _finding(raw: Any, where: str) -> Finding:
+    raw = _object(raw, where)
+    rank = raw.get("rank")
+    if not isinstance(rank, int) or isinstance(rank, bool) or rank < 1:
+        raise SourceProfileError(f"{where}.rank: must be a positive integer, got "
+                                 f"{json.dumps(rank)}")
+    est = _object(raw.get("estimate"), f"{where}.estimate")
+    lines_raw = raw.get("lines")
+    if not isinstance(lines_raw, list):
+        raise SourceProfileError(f"{where}.lines: missing or not a list")
+    lines = []
+    for j, ln in enumerate(lines_raw):
+        w = f"{where}.lines[{j}]"
+        ln = _object(ln, w)
+        _string(ln.get("file"), f"{w}.file")
+        _number(ln.get("line"), f"{w}.line", minimum=1)
+        _string(ln.get("code"), f"{w}.code", nullable=True)
+        _number(ln.get("samples"), f"{w}.samples", minimum=0)
+        lines.append(ln)
+    bound = est.get("bound")
+    if not isinstance(bound, bool):
+        raise SourceProfileError(f"{where}.estimate.bound: must be true or false")
+    return Finding(rank=rank, cause=_string(raw.get("cause"), f"{where}.cause"),
+                   title=_string(raw.get("title"), f"{where}.title"), lines=lines,
+                   gain=_number(est.get("gain"), f"{where}.estimate.gain", nullable=True),
+                   standalone_gain=_number(est.get("standalone_gain"),
+                                           f"{where}.estimate.standalone_gain", nullable=True),
+                   bound=bound, model=_string(est.get("model"), f"{where}.estimate.model"),
+                   advice=_string(raw.get("advice"), f"{where}.advice"),
+                   evidence=_object(raw.get("evidence"), f"{where}.evidence", required=False))
+
+
+def _advice(doc: dict[str, Any]) -> tuple[dict[str, list[Finding]], str | None]:
+    raw = doc.get("advice")
+    if raw is None:
+        return {}, None
+    if isinstance(raw, dict) and "error" in raw:
+        return {}, _string(raw.get("error"), "advice.error")
+    if not isinstance(raw, list):
+        raise SourceProfileError("advice: not a list")
+    out: dict[str, list[Finding]] = {}
+    for i, k in enumerate(raw):
+        where = f"advice[{i}]"
+        k = _object(k, where)
+        key = _string(k.get("function"), f"{where}.function", nullable=True) or \
+            _string(k.get("name"), f"{where}.name")
+        findings = k.get("findings")
+        if not isinstance(findings, list):
+            raise SourceProfileError(f"{where}.findings: missing or not a list")
+        out[key] = [_finding(f, f"{where}.findings[{j}]") for j, f in enumerate(findings)]
+    return out, None
+
+
 def parse_profile(doc: Any, path: str = "<profile>") -> Profile:
     def parse():
         _schema(doc, PROFILE_SCHEMA)
@@ -282,7 +361,9 @@ def parse_profile(doc: Any, path: str = "<profile>") -> Profile:
         kernels = doc.get("kernels")
         if not isinstance(kernels, list):
             raise SourceProfileError("kernels: missing or not a list")
-        return Profile(path=path, raw=doc, kernels=[_kernel(i, k) for i, k in enumerate(kernels)])
+        advice, advice_error = _advice(doc)
+        return Profile(path=path, raw=doc, kernels=[_kernel(i, k) for i, k in enumerate(kernels)],
+                       advice=advice, advice_error=advice_error)
     return _named(path, parse)
 
 

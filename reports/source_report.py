@@ -40,7 +40,7 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
 import units  # noqa: E402
 from source_colors import HOT, SCORE, stall_color, tint  # noqa: E402
-from source_profile import (DIVERGENT, INST, Diff, Kernel, Line, Profile,  # noqa: E402
+from source_profile import (DIVERGENT, INST, Diff, Finding, Kernel, Line, Profile,  # noqa: E402
                             SourceProfileError, load_diff, load_profile)
 
 CHECKOUT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -82,6 +82,13 @@ ul.legend { list-style: none; padding: 0; margin: .3em 0; display: flex; flex-wr
 span.swatch { display: inline-block; width: 1.6em; height: .9em; vertical-align: middle;
               outline: 1px solid #bbb; margin-right: .3em; }
 .warn { color: #a40; } .ok { color: #262; } p.notes, ul.notes { font-size: .85em; color: #444; }
+table.findings { border-collapse: collapse; font-size: .85em; margin: .3em 0 1em; }
+table.findings th { background: #f4f4f4; border-bottom: 2px solid #444; padding: .2em .5em;
+                    text-align: left; }
+table.findings td { padding: .2em .5em; border-bottom: 1px solid #ddd; vertical-align: top; }
+table.findings td.gain { text-align: right; font-variant-numeric: tabular-nums;
+                         white-space: nowrap; font-weight: 600; }
+table.findings td.where code { white-space: nowrap; }
 """
 
 
@@ -337,7 +344,63 @@ def _line_row(line: Line, max_share: float, reasons: list[str], max_samples: flo
             f'data-divergent-share="{_attr(d.get("divergent_share"))}" '
             f'data-sectors-per-request="{_attr(spr)}" '
             f'data-ideal-sectors-per-request="{_attr(ideal)}"')
-    return f'<tr class="line" {data} style="background:{colour}">{"".join(cells)}</tr>'
+    return (f'<tr class="line" id="{line_anchor(line.file, line.line)}" {data} '
+            f'style="background:{colour}">{"".join(cells)}</tr>')
+
+
+def line_anchor(file: str, line: int) -> str:
+    """The id of a line's row on its kernel's page: the findings link to it."""
+    return f"L{zlib.crc32(file.encode()):08x}-{line}"
+
+
+def gain_text(f: Finding) -> str:
+    """"12.3%", "<= 4.1%" for a bound, "-" without an estimate."""
+    if f.gain is None:
+        return M
+    return ("\u2264 " if f.bound else "") + _pct(f.gain)
+
+
+def _findings_section(profile: Profile, kernel: Kernel) -> str:
+    """The advisor's top findings for `kernel`, at the head of its page (docs/advisor.md)."""
+    e = html.escape
+    findings = profile.findings(kernel)
+    out = ['<section class="findings"><h2>Findings</h2>']
+    if profile.advice_error:
+        out.append(f'<p class="warn">The advisor failed on this profile: '
+                   f'{e(profile.advice_error)}</p></section>')
+        return "\n".join(out)
+    if findings is None:
+        out.append('<p class="notes">This profile carries no findings (written before the '
+                   'advisor): <code>raylab advise PROFILE.json</code> gives them.</p></section>')
+        return "\n".join(out)
+    if not findings:
+        out.append("<p>None: no cause of the catalogue fires on this kernel.</p></section>")
+        return "\n".join(out)
+    out.append('<table class="findings"><thead><tr><th>#</th><th>Cause</th>'
+               '<th title="Estimated kernel-time gain if fixed; \u2264 marks an upper bound">'
+               "Est. gain</th><th>Lines</th><th>Evidence and model</th><th>What to change</th>"
+               "</tr></thead><tbody>")
+    for f in findings:
+        links = []
+        for ln in f.lines[:4]:
+            where = f"{os.path.basename(ln['file'])}:{ln['line']}"
+            links.append(f'<a href="#{line_anchor(ln["file"], int(ln["line"]))}" '
+                         f'title="{e(ln.get("code") or "")}"><code>{e(where)}</code></a>')
+        if len(f.lines) > 4:
+            links.append(f"and {len(f.lines) - 4} more")
+        evidence = ", ".join(f"{k} {units.sig(v, 3) if isinstance(v, float) else v}"
+                             for k, v in f.evidence.items() if not isinstance(v, (dict, list)))
+        out.append(f'<tr class="finding" data-cause="{e(f.cause)}" data-rank="{f.rank}" '
+                   f'data-gain="{_attr(f.gain)}"><td>{f.rank}</td><td>{e(f.title)}</td>'
+                   f'<td class="gain">{gain_text(f)}</td>'
+                   f'<td class="where">{"<br>".join(links) or "(the kernel)"}</td>'
+                   f"<td>{e(evidence)}<br><small>{e(f.model)}</small></td>"
+                   f"<td>{e(f.advice)}</td></tr>")
+    out.append("</tbody></table>")
+    out.append('<p class="notes">Gain: the share of the kernel\'s PC samples the fix would '
+               "remove, each sample claimed by one finding only (docs/advisor.md).</p>")
+    out.append("</section>")
+    return "\n".join(out)
 
 
 def _context_rows(numbers: list[int], code_of: Callable[[int], str | None], file: str,
@@ -470,8 +533,8 @@ def kernel_page(profile: Profile, kernel: Kernel, sources: SourceFiles) -> str:
     for file, lines in by_file.items():
         body += _file_rows(file, lines, kernel, sources, max_share, reasons, max_samples, notes)
     title = f"{kernel.name} \u2014 source profile"
-    out = [f"<h1>{e(title)}</h1>", _header_table(rows), _share_legend(max_share),
-           _stall_legend(kernel, reasons)]
+    out = [f"<h1>{e(title)}</h1>", _header_table(rows), _findings_section(profile, kernel),
+           _share_legend(max_share), _stall_legend(kernel, reasons)]
     if body:
         out += ['<table class="source">', _thead()] + body + ["</table>"]
     else:
@@ -688,6 +751,32 @@ def write_for_results(results, outdir: str, top: int = DEFAULT_TOP,
         except SourceProfileError as err:
             entry.error = str(err).replace(path, rel, 1)
     return entries
+
+
+def finding_anomalies(results, min_gain: float = 0.05) -> list[tuple[str, str]]:
+    """("finding", text) per source profile of the results: each kernel's top finding, and any
+    other whose estimated gain reaches `min_gain`, so the report's anomalies name the causes
+    the advisor found (docs/advisor.md). Profiles that cannot be read are the source section's
+    business, not reported twice."""
+    out: list[tuple[str, str]] = []
+    for rec in results.records:
+        rel = rec.raw.get("source_profile")
+        if not rel:
+            continue
+        try:
+            profile = load_profile(results.resolve(rel))
+        except SourceProfileError:
+            continue
+        for kernel in profile.kernels:
+            for f in profile.findings(kernel) or []:
+                if f.rank > 1 and (f.gain or 0) < min_gain:
+                    continue
+                where = ", ".join(f"{ln['file']}:{ln['line']}" for ln in f.lines[:2]) or \
+                    "the kernel"
+                more = f" and {len(f.lines) - 2} more lines" if len(f.lines) > 2 else ""
+                out.append(("finding", f"{rec.variant} {kernel.name} #{f.rank}: {f.title}, "
+                                       f"est. gain {gain_text(f)} ({where}{more}): {f.advice}"))
+    return out
 
 
 # ---------------------------------------------------------------------------------------------
