@@ -1,10 +1,11 @@
 // raylab bench: the same experiment on several commits, each built in its own git worktree
 // under a build cache, run interleaved and compared as raylab compare compares; with --bisect,
-// the first commit between GOOD and BAD whose point regressed. The work is done by
-// reports/bench.py (docs/bench.md); this command parses the arguments and runs the script with
-// them as argv entries (no shell in between), naming itself so that the script can plan the
-// spec with this build before it builds any other. Exit: 0 within budget (bisect: found),
-// 1 regression (bisect: BAD is no regression), 2 bad input or a ref that could not be built.
+// the first commit between GOOD and BAD whose point regressed. The work is done by the Python
+// package experiments/bench/ (docs/bench.md); this command parses the arguments and runs the
+// package with them as argv entries (no shell in between), naming itself so that the package
+// can plan the spec with this build before it builds any other. Exit: 0 within budget (bisect:
+// found), 1 regression (bisect: BAD is no regression), 2 bad input or a ref that could not be
+// built.
 
 #include <csignal>
 #include <cstdio>
@@ -138,7 +139,7 @@ const CommandRegistrar kBench{
         if (o->bisect.empty() && o->output.empty())
           throw UsageError("bench: give the output folder with -o DIR");
         std::signal(SIGINT, wait_for_script);
-        int code = run_report_script("bench.py", script_args(*o));
+        int code = run_python_script("experiments/bench", script_args(*o));
         std::signal(SIGINT, SIG_DFL);
         throw ExitCode{code};
       });

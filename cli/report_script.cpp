@@ -31,10 +31,10 @@ std::string python_for(const std::string& source) {
 }
 }  // namespace
 
-// Runs `python3 <source_dir>/reports/<script> args...` and returns its exit status.
-int run_report_script(const std::string& script, const std::vector<std::string>& args) {
+// Runs `python3 <source_dir>/<script> args...` and returns its exit status.
+int run_python_script(const std::string& script, const std::vector<std::string>& args) {
   const std::string source = source_dir();
-  const std::string path = source + "/reports/" + script;
+  const std::string path = source + "/" + script;
   const std::string python = python_for(source);
   const char* py = python.c_str();
   if (access(path.c_str(), R_OK) != 0)
@@ -59,6 +59,10 @@ int run_report_script(const std::string& script, const std::vector<std::string>&
     std::fprintf(stderr, "raylab: error: %s stopped by signal %d\n", script.c_str(),
                  WTERMSIG(status));
   return 1;
+}
+
+int run_report_script(const std::string& script, const std::vector<std::string>& args) {
+  return run_python_script("reports/" + script, args);
 }
 
 }  // namespace raylab::cli

@@ -23,8 +23,8 @@ nlohmann::json gpu_info_json();
 // Now, as the header's dates are written: "2026-12-13T11:00:00Z".
 std::string utc_now_iso();
 
-// Where raylab's own scripts live (reports/*.py): $RAYLAB_SOURCE_DIR, else the source tree
-// it was built from.
+// Where raylab's own scripts live (reports/*.py, experiments/bench/): $RAYLAB_SOURCE_DIR, else
+// the source tree it was built from.
 std::string source_dir();
 
 }  // namespace raylab

@@ -13,7 +13,7 @@
 #
 # With $OUT set, every run's files also go to $OUT/raw. Runs of different VARIANTS (one device
 # call each) make one report when their raw/ folders are merged into one folder D:
-#   /usr/bin/python3 reports/metric_validation.py --work D --report R.md VARIANT...
+#   /usr/bin/python3 profiling/validation/metric_validation.py --work D --report R.md VARIANT...
 #
 # Usage: scripts/validate-metrics.sh [RAYLAB_BINARY]
 # Environment: NCU (ncu), SCENE (scenes/paper-benchmark.json; generated with the paper's
@@ -123,5 +123,5 @@ gpu=$(nvidia-smi --query-gpu=name,driver_version --format=csv,noheader 2>/dev/nu
 header="GPU: ${gpu:-unknown}. Scene $SCENE, ${WIDTH}x${HEIGHT}, $SPP spp, depth $DEPTH. ncu with \
 --clock-control none --replay-mode kernel and the same hardware metrics, in the same order."
 mkdir -p "$(dirname "$REPORT")"
-/usr/bin/python3 reports/metric_validation.py --work "$work" --report "$REPORT" --header "$header" \
-  $VARIANTS
+/usr/bin/python3 profiling/validation/metric_validation.py --work "$work" --report "$REPORT" \
+  --header "$header" $VARIANTS

@@ -6,9 +6,9 @@
 #     the frame: ncu profiles only the frame's launches, found by a first cheap ncu run), with
 #     the SourceCounters and WarpStateStats sections, PC sampling at raylab's period, the source
 #     page exported as CSV (--print-source cuda,sass, and the SASS view for the totals);
-#   - reports/source_validation.py: per kernel, instructions executed and divergent branch
-#     targets equal on every line, the five lines with the most PC samples the same in both,
-#     each line's share of the samples within 5 points.
+#   - profiling/validation/source_validation.py: per kernel, instructions executed and
+#     divergent branch targets equal on every line, the five lines with the most PC samples the
+#     same in both, each line's share of the samples within 5 points.
 # Writes the Markdown report to $OUT/source-validation-<gpu>-<commit>.md when $OUT is set, else
 # to reports/baselines/source-validation-<gpu>-<commit>.md; every run's files (logs, raylab's
 # JSON, ncu's CSVs, the exact commands) go to $OUT/source-validation/ (without $OUT:
@@ -42,7 +42,7 @@ VARIANTS=${VARIANTS:-"cuda-fixed cuda-iterative cuda-bvh"}
 MIN_SAMPLES=${MIN_SAMPLES:-1000}
 LOGS=${OUT:-out}/source-validation
 PY=/usr/bin/python3
-COMPARE=reports/source_validation.py
+COMPARE=profiling/validation/source_validation.py
 
 die() { echo "validate-source: $*" >&2; exit 2; }
 [[ -x "$RAYLAB" ]] || die "no raylab binary at $RAYLAB (build first: cmake --preset gpu && cmake --build --preset gpu; or pass its path)"

@@ -22,7 +22,8 @@ if(RAYLAB_HAVE_CUDA)
   raylab_add_test_dir(gpu gpu)
 endif()
 
-# Python tests (reports, CLI end to end) run through pytest from scripts/test.sh.
+# Python tests (reports, the bench package, the validation scripts, CLI end to end) run through
+# pytest from scripts/test.sh.
 
 if(RAYLAB_HAVE_CUDA)
   # cuda-fixed and later variants: no fp64 in the compiler's output; cuda-baseline: its leaks.

@@ -14,7 +14,7 @@ import json
 import os
 import sys
 
-sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "..", "reports"))
+sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "..", "profiling", "validation"))
 from metric_validation import ncu_launches  # noqa: E402
 
 DERIVED = {

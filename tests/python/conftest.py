@@ -1,6 +1,7 @@
-"""Shared paths for the report tests: reports/ and this folder are importable, and so is the
-project's .venv (scripts/install-deps.sh: flip-evaluator) when it exists, so the FLIP tests run
-under Debian's /usr/bin/python3 too. VENV_PYTHON runs the reports as `raylab report` does."""
+"""Shared paths for the Python tests: reports/, profiling/validation/, experiments/ (for the
+package `bench`) and this folder are importable, and so is the project's .venv
+(scripts/install-deps.sh: flip-evaluator) when it exists, so the FLIP tests run under Debian's
+/usr/bin/python3 too. VENV_PYTHON runs the reports as `raylab report` does."""
 
 import glob
 import os
@@ -9,8 +10,10 @@ import sys
 HERE = os.path.dirname(os.path.abspath(__file__))
 ROOT = os.path.dirname(os.path.dirname(HERE))
 REPORTS = os.path.join(ROOT, "reports")
+VALIDATION = os.path.join(ROOT, "profiling", "validation")
+EXPERIMENTS = os.path.join(ROOT, "experiments")
 DATA = os.path.join(HERE, "data")
-for p in (REPORTS, HERE):
+for p in (REPORTS, VALIDATION, EXPERIMENTS, HERE):
     if p not in sys.path:
         sys.path.insert(0, p)
 _venv_site = glob.glob(os.path.join(ROOT, ".venv", "lib", f"python{sys.version_info.major}."

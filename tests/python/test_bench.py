@@ -31,8 +31,7 @@ import subprocess
 
 import pytest
 
-import bench_bisect
-import bench_runs
+from bench import bisection, runs
 from conftest import ROOT
 
 RAYLAB = os.environ.get("RAYLAB_BIN")
@@ -309,7 +308,7 @@ def test_bad_input_exits_2_before_building(history):
 
 def test_ref_order_flips_every_round():
     labels = ["A", "B", "C"]
-    orders = [bench_runs.order_for(step, labels) for step in range(4)]
+    orders = [runs.order_for(step, labels) for step in range(4)]
     assert orders == [labels, labels[::-1], labels, labels[::-1]]
     # Over a pair of rounds every ref has the same mean position: a linear drift cancels.
     positions = {x: sum(o.index(x) for o in orders[:2]) for x in labels}
@@ -318,19 +317,19 @@ def test_ref_order_flips_every_round():
 
 def _record(samples, status="ok", kernel=None):
     timing = {"warmup_runs": 1, "runs": len(samples), "wall_ms": samples,
-              "wall_ms_stats": bench_runs._stats(samples) if samples else None,
+              "wall_ms_stats": runs._stats(samples) if samples else None,
               "stop_reason": "max runs reached"}
     if kernel:
         timing["kernel_ms"] = kernel
-        timing["kernel_ms_stats"] = bench_runs._stats(kernel)
+        timing["kernel_ms_stats"] = runs._stats(kernel)
     return {"id": BASELINE_POINT, "status": status, "error": None if status == "ok" else "boom",
-            "params": bench_runs.params_from_id(BASELINE_POINT), "timing": timing,
+            "params": runs.params_from_id(BASELINE_POINT), "timing": timing,
             "rays": 1000}
 
 
 def test_rounds_pool_every_sample():
     a, b = _record([1.0, 2.0, 3.0], kernel=[0.5, 1.5, 2.5]), _record([4.0, 5.0], kernel=[3, 4])
-    pooled = bench_runs.pool_rounds([a, b], [{"round": 1}, {"round": 2}])
+    pooled = runs.pool_rounds([a, b], [{"round": 1}, {"round": 2}])
     t = pooled["timing"]
     assert t["wall_ms"] == [1.0, 2.0, 3.0, 4.0, 5.0] and t["runs"] == 5
     assert t["wall_ms_stats"]["median"] == 3.0 and t["wall_ms_stats"]["min"] == 1.0
@@ -338,15 +337,15 @@ def test_rounds_pool_every_sample():
     assert abs(t["wall_ms_stats"]["stddev"] - 1.5811388) < 1e-6
     assert [r["runs"] for r in pooled["bench"]["rounds"]] == [3, 2]
     assert pooled["rays_per_second"] == 1000 / 0.0025  # rays over the kernel's median
-    failed = bench_runs.pool_rounds([a, _record([], status="failed")], [{}, {}])
+    failed = runs.pool_rounds([a, _record([], status="failed")], [{}, {}])
     assert failed["status"] == "failed" and failed["error"] == "boom"
 
 
 def test_durations_read_as_raylab_run_prints_them():
     for text, seconds in (("1.2s", 1.2), ("12s", 12), ("3m05s", 185), ("1h02m", 3720)):
-        assert bench_runs.parse_duration(text) == seconds
-        assert bench_runs.format_duration(seconds) == text
-    assert bench_runs.parse_duration("?") is None
+        assert runs.parse_duration(text) == seconds
+        assert runs.format_duration(seconds) == text
+    assert runs.parse_duration("?") is None
 
 
 class _Args:
@@ -358,14 +357,14 @@ def _search(tmp_path, monkeypatch, first_bad: int, skip: set[int],
             n: int = 9) -> tuple[list, object, int]:
     """Bisect.run over n fake commits with a judge in place of the measurement."""
     candidates = [f"{i:040x}" for i in range(1, n + 1)]
-    monkeypatch.setattr(bench_bisect.bench_builds, "subject_of", lambda repo, c: "")
-    b = bench_bisect.Bisect.__new__(bench_bisect.Bisect)
+    monkeypatch.setattr(bisection.builds, "subject_of", lambda repo, c: "")
+    b = bisection.Bisect.__new__(bisection.Bisect)
     b.args, b.out_dir, b.candidates = _Args(), str(tmp_path), candidates
     b.state_path = os.path.join(str(tmp_path), "bisect.json")
     b.state = {"steps": []}
     b.repo, b.caller_points = str(tmp_path), []
-    b.good = bench_bisect.Ref("GOOD", "good", "0" * 40, "")
-    b.bad = bench_bisect.Ref("BAD", "bad", candidates[-1], "")
+    b.good = bisection.Ref("GOOD", "good", "0" * 40, "")
+    b.bad = bisection.Ref("BAD", "bad", candidates[-1], "")
     b.cache = type("Cache", (), {"typical_build_s": staticmethod(lambda: 1.0)})()
     measured = []
 
@@ -419,17 +418,17 @@ def test_judge_time_and_metric_directions():
                                                     "flop_count_dp": (100.0, "")})
     slow = rec([12.0, 12.1, 11.9, 12.0, 12.2, 11.8], {"gld_efficiency": (74.0, "%"),
                                                       "flop_count_dp": (104.0, "")})
-    assert bench_bisect.judge(args, fast, slow)["verdict"] == "bad"     # +20%, beyond noise
+    assert bisection.judge(args, fast, slow)["verdict"] == "bad"     # +20%, beyond noise
     args.threshold = 25
-    assert bench_bisect.judge(args, fast, slow)["verdict"] == "good"    # +20% < 25%
+    assert bisection.judge(args, fast, slow)["verdict"] == "good"    # +20% < 25%
     args.threshold, args.metric = 5, "gld_efficiency"                   # -6 points, % unit
-    assert bench_bisect.judge(args, fast, slow)["verdict"] == "bad"
+    assert bisection.judge(args, fast, slow)["verdict"] == "bad"
     args.direction = "lower"
-    assert bench_bisect.judge(args, fast, slow)["verdict"] == "good"
+    assert bisection.judge(args, fast, slow)["verdict"] == "good"
     args.direction, args.metric = None, "flop_count_dp"                 # +4%, lower is better
-    assert bench_bisect.judge(args, fast, slow)["verdict"] == "good"
+    assert bisection.judge(args, fast, slow)["verdict"] == "good"
     args.threshold = 3
-    assert bench_bisect.judge(args, fast, slow)["verdict"] == "bad"
+    assert bisection.judge(args, fast, slow)["verdict"] == "bad"
     args.metric = "achieved_occupancy"
-    with pytest.raises(bench_bisect.BenchError, match="no achieved_occupancy"):
-        bench_bisect.judge(args, fast, slow)
+    with pytest.raises(bisection.BenchError, match="no achieved_occupancy"):
+        bisection.judge(args, fast, slow)

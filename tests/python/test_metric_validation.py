@@ -1,6 +1,7 @@
-"""reports/metric_validation.py, the report of scripts/validate-metrics.sh: ncu's CSV and pass
-count are read as ncu prints them, every verdict (within tolerance, within ncu's own spread,
-past both) comes out as defined, and the report fails on what the issue says must fail."""
+"""profiling/validation/metric_validation.py, the report of scripts/validate-metrics.sh: ncu's
+CSV and pass count are read as ncu prints them, every verdict (within tolerance, within ncu's
+own spread, past both) comes out as defined, and the report fails on what the issue says must
+fail."""
 
 import json
 import math

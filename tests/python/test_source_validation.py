@@ -1,7 +1,7 @@
-"""reports/source_validation.py, the report of scripts/validate-source.sh: ncu's source page
-(cuda,sass CSV) is read as ncu prints it, an inlined instruction counts once on its innermost
-line, and the checks pass or fail as the script promises: every line's instructions and
-divergent branch targets exactly equal, the same five most-sampled lines, shares within 5
+"""profiling/validation/source_validation.py, the report of scripts/validate-source.sh: ncu's
+source page (cuda,sass CSV) is read as ncu prints it, an inlined instruction counts once on its
+innermost line, and the checks pass or fail as the script promises: every line's instructions
+and divergent branch targets exactly equal, the same five most-sampled lines, shares within 5
 points, exit 2 naming what is wrong with the input. Fixtures: data/source_validation/
 (make_fixtures.py writes them)."""
 

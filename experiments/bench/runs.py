@@ -36,7 +36,7 @@ import time
 from dataclasses import dataclass, field
 from typing import Callable
 
-from bench_builds import Build, _write_json  # noqa: F401  (_write_json: used by bench.py)
+from .builds import Build, write_json
 
 DRY_RUN_LINE = re.compile(r"^\s*(\d+)\s+(?:done\s+)?(\S+)\s+(\S+=\S+)\s*$")
 DURATION = re.compile(r"^(?:(\d+)h)?(?:(\d+)m)?(?:([\d.]+)s)?$")
@@ -407,4 +407,4 @@ def write_ref_results(path: str, ref_header: dict, build: Build, headers: list[d
                     "runs": len(headers)}
     doc["complete"] = all(r.get("status") in ("ok", "failed") for r in out_records)
     doc["records"] = out_records
-    _write_json(path, doc)
+    write_json(path, doc)

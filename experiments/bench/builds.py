@@ -289,7 +289,7 @@ class BuildCache:
         with _Lock(os.path.join(self.root, "build-times.lock")):
             doc = self._times()
             doc[self.preset] = ([float(t) for t in doc.get(self.preset, [])] + [seconds])[-10:]
-            _write_json(os.path.join(self.root, "build-times.json"), doc)
+            write_json(os.path.join(self.root, "build-times.json"), doc)
 
     def build(self, ref: Ref, on_line: Callable[[str], None] | None = None) -> Build:
         """Checks out and builds `ref` unless the cache has it; never raises for a failed
@@ -313,7 +313,7 @@ class BuildCache:
                     "target": self.target, "started": time.strftime("%Y-%m-%dT%H:%M:%SZ",
                                                                     time.gmtime()),
                     "ccache": bool(self.ccache), "repo": self.repo}
-        _write_json(os.path.join(entry, "build.json"), manifest)
+        write_json(os.path.join(entry, "build.json"), manifest)
         build = Build(ref, key, entry, False, source_dir=src, log=log_path,
                       ccache=bool(self.ccache))
 
@@ -324,7 +324,7 @@ class BuildCache:
             build.duration_s = time.monotonic() - start
             manifest.update(status="failed", stage=stage, reason=build.reason,
                             duration_s=round(build.duration_s, 1))
-            _write_json(os.path.join(entry, "build.json"), manifest)
+            write_json(os.path.join(entry, "build.json"), manifest)
             return build
 
         with open(log_path, "w", encoding="utf-8") as log:
@@ -361,7 +361,7 @@ class BuildCache:
         build.ok, build.binary = True, binary
         build.duration_s = time.monotonic() - start
         manifest.update(status="ok", binary=binary, duration_s=round(build.duration_s, 1))
-        _write_json(os.path.join(entry, "build.json"), manifest)
+        write_json(os.path.join(entry, "build.json"), manifest)
         self._record_time(build.duration_s)
         return build
 
@@ -409,7 +409,7 @@ def _run_logged(cmd: list[str], cwd: str, env: dict, log,
     return rc, "".join(captured)
 
 
-def _write_json(path: str, doc) -> None:
+def write_json(path: str, doc) -> None:
     tmp = path + ".tmp"
     with open(tmp, "w", encoding="utf-8") as f:
         json.dump(doc, f, indent=1)

@@ -6,7 +6,7 @@ nothing in the repository changes, a merge commit is judged as one step (the cha
 in), and the state lives in DIR/bisect.json, so running the same command again after an
 interruption goes on from the last finished step.
 
-Each step is a bench of GOOD against the commit (bench.py, bench_runs.py: same builds, same
+Each step is a bench of GOOD against the commit (steps.py, runs.py: same builds, same
 interleaving), so every commit is judged against a GOOD measured beside it, not against a
 number from an hour before. A commit is *bad* when its point is
 
@@ -38,15 +38,14 @@ import subprocess
 import sys
 import time
 
-import bench
-import bench_builds
-import bench_runs
 import compare
 import raylab_results
 import tables
 import units
-from bench_builds import BenchError, BuildCache, Ref
-from bench_runs import Interrupted, Progress
+
+from . import builds, steps
+from .builds import BenchError, BuildCache, Ref
+from .runs import Interrupted, Progress
 
 STATE_SCHEMA = "raylab-bisect"
 
@@ -119,7 +118,7 @@ class Bisect:
         self.stop = stop
         self.state_path = os.path.join(out_dir, "bisect.json")
         self.state = {"schema": STATE_SCHEMA, "good": good.commit, "bad": bad.commit,
-                      "spec": spec, "spec_sha256": bench.spec_sha256(spec),
+                      "spec": spec, "spec_sha256": steps.spec_sha256(spec),
                       "only": args.only, "threshold": args.threshold, "metric": args.metric,
                       "direction": args.direction, "time": args.time, "alpha": args.alpha,
                       "rounds": args.rounds, "preset": args.preset, "candidates": candidates,
@@ -150,7 +149,7 @@ class Bisect:
 
     def save(self, **extra) -> None:
         os.makedirs(self.out_dir, exist_ok=True)
-        bench_runs._write_json(self.state_path, {**self.state, **extra})
+        builds.write_json(self.state_path, {**self.state, **extra})
 
     def verdicts(self) -> dict[str, dict]:
         return {s["commit"]: s for s in self.state["steps"]}
@@ -162,15 +161,15 @@ class Bisect:
         if known:
             return known
         index = self.candidates.index(commit)
-        ref = Ref(commit[:12], commit[:12], commit, bench_builds.subject_of(self.repo, commit))
+        ref = Ref(commit[:12], commit[:12], commit, builds.subject_of(self.repo, commit))
         good = Ref(self.good.name, "good", self.good.commit, self.good.subject)
         step_dir = os.path.join(self.out_dir, "steps", f"{commit[:12]}")
         os.makedirs(step_dir, exist_ok=True)
         t0 = time.monotonic()
-        run = bench.run_bench_steps(self.cache, [good, ref], self.spec, self.args.only,
+        run = steps.run_bench_steps(self.cache, [good, ref], self.spec, self.args.only,
                                     self.args.rounds, step_dir, self.caller_points, self.stop,
                                     progress)
-        paths = bench.write_results(run, step_dir, self.args.rounds)
+        paths = steps.write_results(run, step_dir, self.args.rounds)
         step = {"commit": commit, "index": index, "subject": ref.subject,
                 "dir": os.path.relpath(step_dir, self.out_dir),
                 "seconds": round(time.monotonic() - t0, 1)}
@@ -205,7 +204,7 @@ class Bisect:
     def _log_tail(self, run, label: str) -> str:
         b = run.builds.get(label)
         if b is not None and not b.ok and b.log_tail:
-            return "\n" + bench._indent(b.log_tail, 4)
+            return "\n" + steps.indent(b.log_tail, 4)
         return ""
 
     # The search --------------------------------------------------------------------------
@@ -216,7 +215,7 @@ class Bisect:
         steps_left = max(1, steps_left - len(self.state["steps"]))  # resumed: those are done
         per_step_runs = 2 * self.args.rounds * max(1, len(self.caller_points))
         point_s = sum((p.estimate_s or 1.0) for p in self.caller_points) or 1.0
-        build_s = self.cache.typical_build_s() or bench.DEFAULT_BUILD_S
+        build_s = self.cache.typical_build_s() or steps.DEFAULT_BUILD_S
         progress = Progress(steps_left * (2 + per_step_runs),
                             steps_left * (build_s + 2 * self.args.rounds * point_s) + build_s)
         try:
@@ -252,7 +251,7 @@ class Bisect:
         first_bad = self.candidates[hi]
         among = self.candidates[lo + 1: hi + 1]
         self.print_steps()
-        subject = bench_builds.subject_of(self.repo, first_bad)
+        subject = builds.subject_of(self.repo, first_bad)
         if len(among) == 1:
             print(f"first {self.what()} commit: {first_bad} {subject}")
             self.save(status="done", result=first_bad, first_bad=first_bad)
@@ -260,7 +259,7 @@ class Bisect:
             print(f"first {self.what()} commit: one of {len(among)} (the ones before "
                   f"{first_bad[:12]} could not be judged):")
             for c in among:
-                print(f"  {c} {bench_builds.subject_of(self.repo, c)}")
+                print(f"  {c} {builds.subject_of(self.repo, c)}")
             self.save(status="done", result=among, first_bad=among)
         return 0
 
@@ -288,47 +287,47 @@ class Bisect:
 
 
 def bisect_command(args) -> int:
-    stop = bench.Stop()
+    stop = steps.Stop()
     stop.install()
-    repo = bench_builds.find_repo(args.repo or os.getcwd())
+    repo = builds.find_repo(args.repo or os.getcwd())
     if args.ref:
         raise BenchError("--bisect takes GOOD and BAD, not --ref")
     if len(args.only) != 1:
         raise BenchError("--bisect needs the point: --only POINT (one pattern, one point)")
     if args.rounds < 1:
         raise BenchError("--rounds must be at least 1")
-    changes = bench_builds.tracked_changes(repo)
+    changes = builds.tracked_changes(repo)
     if changes:
         raise BenchError(f"{repo} has uncommitted changes ({len(changes)} files, e.g. "
                          f"{changes[0].strip()}): --bisect measures commits only; commit or "
                          "stash them first (a bench of WORKTREE measures them)")
     good_name, bad_name = args.bisect
-    if bench_builds.WORKTREE in (good_name, bad_name):
+    if builds.WORKTREE in (good_name, bad_name):
         raise BenchError("--bisect takes commits, not WORKTREE")
-    good = Ref(good_name, "good", bench_builds.commit_of(repo, good_name), "")
-    bad = Ref(bad_name, "bad", bench_builds.commit_of(repo, bad_name), "")
-    good.subject = bench_builds.subject_of(repo, good.commit)
-    bad.subject = bench_builds.subject_of(repo, bad.commit)
+    good = Ref(good_name, "good", builds.commit_of(repo, good_name), "")
+    bad = Ref(bad_name, "bad", builds.commit_of(repo, bad_name), "")
+    good.subject = builds.subject_of(repo, good.commit)
+    bad.subject = builds.subject_of(repo, bad.commit)
     if good.commit == bad.commit:
         raise BenchError("GOOD and BAD are the same commit")
     if subprocess.run(["git", "-C", repo, "merge-base", "--is-ancestor", good.commit,
                        bad.commit], check=False).returncode != 0:
         raise BenchError(f"GOOD ({good.short}) is not an ancestor of BAD ({bad.short})")
-    candidates = str(bench_builds.git(repo, "rev-list", "--first-parent", "--reverse",
-                                      f"{good.commit}..{bad.commit}")).split()
+    candidates = str(builds.git(repo, "rev-list", "--first-parent", "--reverse",
+                                f"{good.commit}..{bad.commit}")).split()
     if not candidates:
         raise BenchError(f"no commits between GOOD ({good.short}) and BAD ({bad.short})")
     spec = os.path.abspath(args.spec)
     if not os.path.isfile(spec):
         raise BenchError(f"{args.spec}: no such spec file")
-    binary = bench.caller_binary(args.raylab)
-    caller_points = bench.caller_plan(binary, spec, args.only)
+    binary = steps.caller_binary(args.raylab)
+    caller_points = steps.caller_plan(binary, spec, args.only)
     if binary and len(caller_points) != 1:
         raise BenchError(f"--only {args.only[0]} picks {len(caller_points)} points of "
                          f"{args.spec}; it must pick one" +
                          "".join(f"\n  {p.id}" for p in caller_points[:10]))
     out_dir = os.path.abspath(args.output or f"bisect-{good.commit[:8]}-{bad.commit[:8]}")
-    cache = BuildCache(args.cache_dir or bench_builds.default_cache_dir(), repo, args.preset,
+    cache = BuildCache(args.cache_dir or builds.default_cache_dir(), repo, args.preset,
                        args.target, args.jobs)
     b = Bisect(args, repo, spec, out_dir, good, bad, candidates, cache, caller_points, stop)
     b.restore()
