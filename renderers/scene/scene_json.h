@@ -4,6 +4,11 @@
 // Every problem in a file is collected, not just the first: a SceneError's message holds one
 // error per line, each starting with "FILE: " and then the JSON path of the offending value
 // (e.g. "spheres[12].radius") or, for malformed JSON, "line L, column C".
+//
+// The code, one job a file: scene_json_errors (error text and source positions),
+// scene_json_fields (typed field readers), scene_json_sax (the streaming parse, row arrays into
+// flat tables), scene_json_reader and scene_json_objects (the walker that checks every field and
+// builds the Scene), scene_json_writer (the writer). Only this header is for the rest of raylab.
 #pragma once
 
 #include <stdexcept>

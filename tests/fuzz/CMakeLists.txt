@@ -8,7 +8,12 @@ endif()
 set(RAYLAB_FUZZ_SANITIZERS -fsanitize=address,undefined -fno-sanitize-recover=all
                            -fno-omit-frame-pointer)
 add_library(raylab_fuzz_loaders STATIC
-  ${PROJECT_SOURCE_DIR}/renderers/scene/scene_json.cpp
+  ${PROJECT_SOURCE_DIR}/renderers/scene/scene_json_errors.cpp
+  ${PROJECT_SOURCE_DIR}/renderers/scene/scene_json_fields.cpp
+  ${PROJECT_SOURCE_DIR}/renderers/scene/scene_json_sax.cpp
+  ${PROJECT_SOURCE_DIR}/renderers/scene/scene_json_reader.cpp
+  ${PROJECT_SOURCE_DIR}/renderers/scene/scene_json_objects.cpp
+  ${PROJECT_SOURCE_DIR}/renderers/scene/scene_json_writer.cpp
   ${PROJECT_SOURCE_DIR}/renderers/scene/scene.cpp
   ${PROJECT_SOURCE_DIR}/renderers/scene/validate.cpp
   ${PROJECT_SOURCE_DIR}/renderers/scene/obj_mesh.cpp
