@@ -55,6 +55,8 @@ nlohmann::json line_json(const LineProfile& l, const KernelSourceProfile& k) {
           {"code", l.code ? nlohmann::json(*l.code) : nlohmann::json(nullptr)},
           {"pcs", l.pcs},
           {"pc_offsets", l.pc_offsets},
+          {"pc_inst_executed", l.pc_inst},
+          {"pc_thread_inst_executed", l.pc_thread_inst},
           {"counters", l.counters},
           {"derived",
            {{"inst_share", optional_json(f.inst_share)},
@@ -94,8 +96,13 @@ LineProfile line_from_json(const nlohmann::json& j, const std::string& where) {
   l.line = get_field<uint32_t>(j, "line", where);
   if (j.contains("code") && j["code"].is_string()) l.code = j["code"].get<std::string>();
   l.pcs = get_field<uint32_t>(j, "pcs", where);
-  if (j.contains("pc_offsets"))  // profiles before the advisor have none
+  if (j.contains("pc_offsets")) {  // profiles before the advisor have none
     l.pc_offsets = get_field<std::vector<uint64_t>>(j, "pc_offsets", where);
+    if (j.contains("pc_inst_executed"))
+      l.pc_inst = get_field<std::vector<uint64_t>>(j, "pc_inst_executed", where);
+    if (j.contains("pc_thread_inst_executed"))
+      l.pc_thread_inst = get_field<std::vector<uint64_t>>(j, "pc_thread_inst_executed", where);
+  }
   l.counters = get_field<std::map<std::string, uint64_t>>(j, "counters", where);
   l.samples = get_field<uint64_t>(j, "samples", where);
   if (j.contains("stalls"))
@@ -195,7 +202,10 @@ std::vector<KernelSourceProfile> aggregate_by_line(
   struct Building {
     KernelSourceProfile k;
     std::set<uint64_t> pcs;
-    std::map<std::pair<std::string, uint32_t>, std::pair<LineProfile, std::set<uint64_t>>> lines;
+    // Per line: its profile and, per PC, its warp and thread instructions.
+    std::map<std::pair<std::string, uint32_t>,
+             std::pair<LineProfile, std::map<uint64_t, std::pair<uint64_t, uint64_t>>>>
+        lines;
     std::set<uint64_t> unattributed_pcs;
   };
   // One kernel per (cubin, function): a function name alone may repeat across modules.
@@ -221,7 +231,9 @@ std::vector<KernelSourceProfile> aggregate_by_line(
       auto& entry = b.lines[{file, loc.line}];
       entry.first.file = file;
       entry.first.line = loc.line;
-      entry.second.insert(r.pc_offset);
+      auto& pc = entry.second[r.pc_offset];
+      pc.first += counter(r.counters, kInst).value_or(0);
+      pc.second += counter(r.counters, kThreadInst).value_or(0);
       target = &entry.first;
       b.k.has_line_info = true;
     }
@@ -237,7 +249,11 @@ std::vector<KernelSourceProfile> aggregate_by_line(
     // tables need no special case for a counter a line never touched.
     for (auto& [where, entry] : b.lines) {
       entry.first.pcs = static_cast<uint32_t>(entry.second.size());
-      entry.first.pc_offsets.assign(entry.second.begin(), entry.second.end());
+      for (const auto& [pc, inst] : entry.second) {
+        entry.first.pc_offsets.push_back(pc);
+        entry.first.pc_inst.push_back(inst.first);
+        entry.first.pc_thread_inst.push_back(inst.second);
+      }
       for (const auto& [name, total] : b.k.totals) entry.first.counters.try_emplace(name, 0);
       if (read_code) entry.first.code = read_code(entry.first.file, entry.first.line);
       b.k.lines.push_back(std::move(entry.first));

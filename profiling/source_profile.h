@@ -42,9 +42,10 @@ struct LineProfile {
   uint32_t line = 0;
   std::optional<std::string> code;
   uint32_t pcs = 0;
-  // The line's instructions, as offsets in their function: the advisor reads their opcodes
-  // from the binary's SASS (the same cubin), offline.
-  std::vector<uint64_t> pc_offsets;
+  // The line's instructions, as offsets in their function, with each one's warp and thread
+  // instructions executed: with the binary's SASS (the same cubin) they give any opcode
+  // class's count on the line, offline, where the SASS metrics API has no counter for it.
+  std::vector<uint64_t> pc_offsets, pc_inst, pc_thread_inst;
   std::map<std::string, uint64_t> counters;
   uint64_t samples = 0;
   std::map<std::string, uint64_t> stalls;

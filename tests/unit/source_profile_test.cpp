@@ -94,6 +94,20 @@ TEST(SourceProfile, SumsEachLinesPcsAndKeepsUnattributedApart) {
   EXPECT_EQ(kernels[1].name, "small");
 }
 
+TEST(SourceProfile, EachLineListsItsPcsWithTheirInstructions) {
+  // Line 3 holds PCs 0x10 (100 warp, 3200 thread instructions) and 0x20 (50, 800); a sampled
+  // record of 0x20 adds samples, not instructions.
+  const KernelSourceProfile big = two_kernels()[0];
+  const LineProfile& l3 = line(big, 3);
+  EXPECT_EQ(l3.pc_offsets, (std::vector<uint64_t>{0x10, 0x20}));
+  EXPECT_EQ(l3.pc_inst, (std::vector<uint64_t>{100, 50}));
+  EXPECT_EQ(l3.pc_thread_inst, (std::vector<uint64_t>{3200, 800}));
+  const LineProfile back = kernel_source_profile_from_json(to_json(big)).lines[0];
+  EXPECT_EQ(back.pc_offsets, l3.pc_offsets);
+  EXPECT_EQ(back.pc_inst, l3.pc_inst);
+  EXPECT_EQ(back.pc_thread_inst, l3.pc_thread_inst);
+}
+
 TEST(SourceProfile, DerivesSharesThreadsPerInstructionAndDivergence) {
   const KernelSourceProfile big = two_kernels()[0];
   const LineFigures f3 = line_figures(line(big, 3), big);
