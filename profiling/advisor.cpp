@@ -39,7 +39,7 @@ constexpr double kMinShareOfKernel = 0.01;    // of the kernel's sectors or wave
 constexpr double kDivergentShare = 0.01;      // of the kernel's branch targets
 constexpr double kDependentLoadShare = 0.03;  // of the kernel's samples, on one line
 constexpr double kFixedBelow = 0.1;           // evidence left after a fix, as a share
-constexpr double kMinorGain = 0.005;          // a stand-alone estimate under this: not listed
+constexpr double kMinorGain = 0.005;          // an estimate under this: not listed
 constexpr size_t kLinesShown = 8;
 
 enum Cause : size_t {
@@ -565,9 +565,10 @@ KernelAdvice advise_kernel(const KernelSourceProfile& k, const nlohmann::json& l
     return a.finding.gain.value_or(0) > b.finding.gain.value_or(0);
   });
   for (Candidate& c : cs) {
-    // Evidence without the time to match (an uncoalesced line its warps seldom wait on) is
-    // counted, not listed: it would bury the findings worth fixing.
-    if (c.finding.gain && c.finding.standalone_gain < kMinorGain) {
+    // Evidence without the time to match (an uncoalesced line its warps seldom wait on), or
+    // whose samples a higher-ranked finding already claimed, is counted, not listed: it would
+    // bury the findings worth fixing.
+    if (c.finding.gain && *c.finding.gain < kMinorGain) {
       ++out.minor_findings;
       continue;
     }

@@ -55,7 +55,7 @@ struct KernelAdvice {
   nlohmann::json launch;          // the profile's launch record (null where it has none)
   std::vector<Finding> findings;  // ranked
   std::map<std::string, std::string> not_evaluated;  // cause -> the counter or record missing
-  size_t minor_findings = 0;  // fired, but each under 0.5% of the samples: not listed
+  size_t minor_findings = 0;  // fired, but each under 0.5% of the samples once allocated
 };
 
 // Every kernel of a source-profile document, heaviest first, each with its ranked findings.

@@ -197,18 +197,27 @@ TEST(Advisor, DivergenceIsABoundOnTheIdleLanes) {
 }
 
 TEST(Advisor, OccupancyLimitedByRegistersIsABoundOnTheLatencySamples) {
-  LineProfile l = plain_line(90, {{"long_scoreboard", 300}, {"selected", 100}});
+  // Latency samples on a line that is not a load's: only occupancy claims them.
+  LineProfile l = plain_line(90, {{"short_scoreboard", 300}, {"selected", 100}});
   const KernelAdvice a = advise_kernel(kernel_of({l}), launch(0.25, 1.0, "registers"));
   const Finding* f = find(a, "occupancy-limit");
   ASSERT_NE(f, nullptr);
   EXPECT_TRUE(f->bound);
-  // The dependent-load bound claims the line's long_scoreboard first? No: both are bounds,
-  // taken in order of their stand-alone estimates (300 > 225), so occupancy keeps what is left.
-  const Finding* load = find(a, "dependent-load-latency");
-  ASSERT_NE(load, nullptr);
-  EXPECT_NEAR(*load->gain + *f->gain, 0.3, 1e-12);  // the 300 samples, claimed once in all
+  EXPECT_NEAR(*f->gain, 0.75 * 300 / 1000, 1e-12);
   EXPECT_EQ(find(advise_kernel(kernel_of({l}), launch(0.5, 0.5, "warps")), "occupancy-limit"),
             nullptr);
+}
+
+TEST(Advisor, ABoundWhoseSamplesAnotherClaimedIsCountedNotListed) {
+  // 300 long_scoreboard samples: the load-latency bound (all of them, 0.3) comes before the
+  // occupancy bound (3/4 of them, 0.225), so occupancy is left nothing and is only counted.
+  LineProfile l = plain_line(90, {{"long_scoreboard", 300}, {"selected", 100}});
+  const KernelAdvice a = advise_kernel(kernel_of({l}), launch(0.25, 1.0, "registers"));
+  const Finding* load = find(a, "dependent-load-latency");
+  ASSERT_NE(load, nullptr);
+  EXPECT_NEAR(*load->gain, 0.3, 1e-12);
+  EXPECT_EQ(find(a, "occupancy-limit"), nullptr);
+  EXPECT_EQ(a.minor_findings, 1u);
 }
 
 TEST(Advisor, ASampleIsClaimedOnceAndEstimatesComeBeforeBounds) {
@@ -217,7 +226,7 @@ TEST(Advisor, ASampleIsClaimedOnceAndEstimatesComeBeforeBounds) {
   // first; the divergence bound gets only what is left of the line.
   LineProfile l = plain_line(100, {{"math_pipe_throttle", 500}});
   l.counters[kGlobalLd] = l.counters[kGlobalSt] = 100;
-  l.counters[kDfma] = 4000;                             // a quarter of the line's
+  l.counters[kDfma] = 4000;                            // a quarter of the line's
   l.counters[kThreads] = l.counters[kPredOn] = 16000;  // and half the lanes idle
   l.counters[kDivergent] = 10;
   const KernelAdvice a = advise_kernel(kernel_of({l}), launch());

@@ -1,0 +1,152 @@
+#!/usr/bin/env -S /usr/bin/python3
+"""The advisor's checks on recorded device profiles (issue 33, docs/advisor.md): each pair's
+predicted gain against the measured one, and the paper's three fixes among cuda-baseline's top
+findings, on the right lines. Writes the Markdown record and exits 1 when a check fails.
+
+  profiling/validation/advisor_check.py DIR [--raylab BIN] [-o advisor-<gpu>-<commit>.md]
+
+DIR holds the source profiles `source-<variant>.json` of cuda-baseline, cuda-fixed,
+cuda-iterative, cuda-shared, cuda-bvh and cuda-bvh-general (scripts/device-session.sh steps
+source-profiles and advisor-profiles; cuda-bvh-general's is `source-cuda-bvh.cuda-bvh-general
+.json`) and `advisor-pairs.json` (experiments/specs/advisor-pairs.json's results). Each pair is
+judged by `raylab advise BEFORE --fixed-by AFTER --times advisor-pairs.json`.
+
+Exit status: 0 every check passed, 1 a check failed, 2 bad input (a file missing or malformed).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+
+# (before, after): the variant whose findings are judged, the one that fixes some of them.
+PAIRS = [("cuda-baseline", "cuda-fixed"), ("cuda-fixed", "cuda-iterative"),
+         ("cuda-iterative", "cuda-shared"), ("cuda-bvh-general", "cuda-bvh")]
+RATIO_RANGE = (0.7, 1.4)
+TOP = 5
+# The paper's three fixes and where cuda-baseline has them (docs/paper-scenes.md): the fp64
+# leftovers on the lines whose fp64 cuda-fixed removed, the framebuffer's read-modify-write in
+# cuda_baseline.cu, the recursion's local memory.
+PAPER_FIXES = ["fp64-leftovers", "global-rmw-loop", "local-memory"]
+
+
+class InputError(Exception):
+    pass
+
+
+def profile_path(folder: str, variant: str) -> str:
+    names = [f"source-{variant}.json"]
+    if variant == "cuda-bvh-general":
+        names.append("source-cuda-bvh.cuda-bvh-general.json")
+    for n in names:
+        p = os.path.join(folder, n)
+        if os.path.isfile(p):
+            return p
+    raise InputError(f"{folder}: no source profile of {variant} ({' or '.join(names)})")
+
+
+def advise(raylab: str, args: list[str]) -> dict:
+    with tempfile.TemporaryDirectory() as tmp:
+        out = os.path.join(tmp, "advice.json")
+        p = subprocess.run([raylab, "advise", *args, "--top", "20", "--json", out],
+                           capture_output=True, text=True, timeout=300)
+        if p.returncode != 0:
+            raise InputError(f"raylab advise {' '.join(args)}: {p.stderr.strip()}")
+        with open(out, encoding="utf-8") as f:
+            return json.load(f)
+
+
+def pct(v) -> str:
+    return "-" if v is None else f"{100 * v:.1f}%"
+
+
+def fp64_lines_fixed(baseline: dict, fixed: dict) -> tuple[bool, str]:
+    """Whether the fp64 finding's lines are lines where cuda-fixed runs no fp64."""
+    k = baseline["kernels"][0]
+    f = next((x for x in k["findings"] if x["cause"] == "fp64-leftovers"), None)
+    if f is None:
+        return False, "no fp64 finding"
+    dfma = ("smsp__sass_thread_inst_executed_op_dadd_pred_on",
+            "smsp__sass_thread_inst_executed_op_dmul_pred_on",
+            "smsp__sass_thread_inst_executed_op_dfma_pred_on")
+    fixed_fp64 = {(ln["file"], ln["line"]): sum(ln["counters"].get(c, 0) for c in dfma)
+                  for ln in fixed["kernels"][0]["lines"]}
+    wrong = [ln for ln in f["lines"] if fixed_fp64.get((ln["file"], ln["line"]), 0) > 0]
+    return not wrong, (f"{len(f['lines'])} lines, none with fp64 in cuda-fixed" if not wrong
+                       else f"{len(wrong)} of its lines still run fp64 in cuda-fixed")
+
+
+def run(argv: list[str]) -> int:
+    ap = argparse.ArgumentParser(prog="advisor_check.py", description=__doc__.split("\n")[0])
+    ap.add_argument("folder")
+    ap.add_argument("--raylab", default=os.environ.get("RAYLAB_BIN", "raylab"))
+    ap.add_argument("-o", "--output")
+    a = ap.parse_args(argv)
+    try:
+        times = os.path.join(a.folder, "advisor-pairs.json")
+        if not os.path.isfile(times):
+            raise InputError(f"{a.folder}: no advisor-pairs.json")
+        pairs = [advise(a.raylab, [profile_path(a.folder, b), "--fixed-by",
+                                   profile_path(a.folder, f), "--times", times])
+                 for b, f in PAIRS]
+        with open(profile_path(a.folder, "cuda-fixed"), encoding="utf-8") as f:
+            fixed_profile = json.load(f)
+    except (InputError, OSError, json.JSONDecodeError) as e:
+        print(f"advisor_check: error: {e}", file=sys.stderr)
+        return 2
+    base = pairs[0]
+    gpu, commit = base.get("gpu", "?"), base.get("git_commit", "?")
+    out = [f"# raylab advise against measured fixes ({gpu}, {commit})", "",
+           f"Profiles and times: `{a.folder}` (the paper's workload, "
+           f"{base.get('settings_summary', '?')}). Check: the predicted gain within "
+           f"{RATIO_RANGE[0]} to {RATIO_RANGE[1]} of the measured one for every pair; on "
+           "cuda-baseline, the paper's three fixes among the top five findings, the fp64 one on "
+           "lines where cuda-fixed runs no fp64.", "",
+           "| pair | fixed findings | introduced | predicted gain | measured gain | ratio | ok |",
+           "|---|---|---|---|---|---|---|"]
+    failed = 0
+    for (b, f), doc in zip(PAIRS, pairs):
+        p = doc["pair"]
+        ratio = p.get("estimate_over_measured")
+        ok = ratio is not None and RATIO_RANGE[0] <= ratio <= RATIO_RANGE[1]
+        failed += not ok
+        fixed = "; ".join(f"{x['title']} {pct(x['estimate']['gain'])}" for x in p["fixed"]) or "none"
+        intro = "; ".join(f"{x['title']} {pct(x['estimate']['gain'])}"
+                          for x in p["introduced"]) or "none"
+        out.append(f"| {f} against {b} | {fixed} | {intro} | {pct(p['predicted_gain'])}"
+                   f"{' (bounds)' if p['includes_bounds'] else ''} | {pct(p['measured_gain'])} "
+                   f"({p['before_ms']:.3g} -> {p['after_ms']:.3g} ms) | "
+                   f"{'-' if ratio is None else f'{ratio:.2f}'} | {'yes' if ok else 'NO'} |")
+    top = base["kernels"][0]["findings"][:TOP]
+    causes = [x["cause"] for x in top]
+    out += ["", f"cuda-baseline's top {TOP} findings (kernel {base['kernels'][0]['name']}):", ""]
+    out += [f"{x['rank']}. {x['title']}: {pct(x['estimate']['gain'])}"
+            f"{' (bound)' if x['estimate']['bound'] else ''}, "
+            + ", ".join(f"`{ln['file']}:{ln['line']}`" for ln in x["lines"][:3]) for x in top]
+    out.append("")
+    for cause in PAPER_FIXES:
+        ok = cause in causes
+        note = ""
+        if ok and cause == "fp64-leftovers":
+            ok, note = fp64_lines_fixed(base, fixed_profile)
+        if ok and cause == "global-rmw-loop":
+            rmw = next(x for x in top if x["cause"] == cause)
+            ok = all(ln["file"].endswith("cuda_baseline.cu") for ln in rmw["lines"])
+            note = "lines in cuda_baseline.cu" if ok else "lines outside cuda_baseline.cu"
+        failed += not ok
+        out.append(f"- {cause}: {'among the top five' if cause in causes else 'NOT in the top five'}"
+                   f"{': ' + note if note else ''} ({'ok' if ok else 'FAILED'})")
+    text = "\n".join(out) + "\n"
+    if a.output:
+        with open(a.output, "w", encoding="utf-8") as f:
+            f.write(text)
+    sys.stdout.write(text)
+    return 1 if failed else 0
+
+
+if __name__ == "__main__":
+    sys.exit(run(sys.argv[1:]))
