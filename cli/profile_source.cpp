@@ -116,7 +116,11 @@ void print_profile(const nlohmann::json& doc, const std::string& kernel_name, si
   std::printf("\nkernel %s: findings by estimated gain (raylab advise, docs/advisor.md)\n",
               k.name.c_str());
   const nlohmann::json& launch = pick_kernel(doc, kernel_name).value("launch", nlohmann::json());
-  std::fputs(format_findings(advise_kernel(k, launch), 5).c_str(), stdout);
+  const nlohmann::json& s = doc["settings"];
+  const uint64_t pixels = s.contains("width") && s.contains("height")
+                              ? s["width"].get<uint64_t>() * s["height"].get<uint64_t>()
+                              : 0;
+  std::fputs(format_findings(advise_kernel(k, launch, pixels), 5).c_str(), stdout);
 }
 
 // One variant's source profile in this process (the cubins were captured at its start).
@@ -132,6 +136,7 @@ nlohmann::json profile_variant(const VariantInfo& info, const Scene& scene,
   SourceCollectOptions options;
   options.sampling = o.sampling;
   options.sampling_period_log2 = o.sampling_period_log2;
+  options.pixels = uint64_t(image.width) * image.height;
   nlohmann::json parts =
       collect_source_profile([&] { renderer->render(image); }, options, build_source_root());
   nlohmann::json doc = {{"schema", "raylab-source-profile"},

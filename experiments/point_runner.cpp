@@ -123,7 +123,10 @@ void record_source_profile(const Point& p, const PointContext& ctx, bool cuda, R
   }
   try {
     Image scratch;
-    json doc = collect_source_profile([&] { renderer.render(scratch); }, {}, build_source_root());
+    SourceCollectOptions options;
+    options.pixels = uint64_t(p.settings.width) * p.settings.height;  // 0 when the camera's
+    json doc =
+        collect_source_profile([&] { renderer.render(scratch); }, options, build_source_root());
     const bool usable = doc["sass"]["status"] == "ok" || doc["sampling"]["status"] == "ok";
     json header = {{"schema", "raylab-source-profile"},
                    {"schema_version", 1},

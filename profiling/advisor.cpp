@@ -113,14 +113,16 @@ FindingLine finding_line(const LineProfile& l, nlohmann::json evidence) {
   return {l.file, l.line, l.code, l.samples, std::move(evidence)};
 }
 
-// The kernel's warps as launched; 0 when the profile has no launch record.
-double warps_launched(const nlohmann::json& launch) {
+// The warps of work a store repeated once per thread would run on: the warps launched, or a
+// warp per 32 pixels when that is more (persistent threads each render many pixels). 0 when the
+// profile has no launch record.
+double work_warps(const nlohmann::json& launch, uint64_t pixels) {
   if (!launch.is_object() || !launch.contains("grid") || !launch.contains("threads_per_block"))
     return 0;
   double blocks = 1;
   for (const auto& g : launch["grid"]) blocks *= g.get<double>();
   const double threads = launch["threads_per_block"].get<double>();
-  return blocks * std::ceil(threads / 32.0);
+  return std::max(blocks * std::ceil(threads / 32.0), std::ceil(double(pixels) / 32.0));
 }
 
 // Claims on every reason of a line, `fraction` of each.
@@ -207,13 +209,13 @@ void fp64_leftovers(const KernelSourceProfile& k, std::vector<Candidate>& out,
   out.push_back(std::move(c));
 }
 
-void rmw_loop(const KernelSourceProfile& k, const nlohmann::json& launch,
+void rmw_loop(const KernelSourceProfile& k, const nlohmann::json& launch, uint64_t pixels,
               std::vector<Candidate>& out, std::map<std::string, std::string>& not_evaluated) {
   if (!has(k, kGlobalLd) || !has(k, kGlobalSt)) {
     not_evaluated["global-rmw-loop"] = "the profile lacks the global load and store counters";
     return;
   }
-  const double warps = warps_launched(launch);
+  const double warps = work_warps(launch, pixels);
   if (warps <= 0) {
     not_evaluated["global-rmw-loop"] = "the profile has no launch record (stores per warp)";
     return;
@@ -245,7 +247,7 @@ void rmw_loop(const KernelSourceProfile& k, const nlohmann::json& launch,
     c.finding.evidence_amount = loads;
     c.finding.evidence = {{"global_loads", loads},
                           {"global_stores", stores},
-                          {"warps_launched", warps},
+                          {"work_warps", warps},
                           {"stores_per_warp", stores / warps / double(group.size())}};
     c.finding.model = "per line: its samples x (1 - 1/n), n its stores per warp (" +
                       fmt("%.2f", stores / warps / double(group.size())) +
@@ -543,7 +545,8 @@ nlohmann::json finding_json(const Finding& f, size_t rank) {
 
 }  // namespace
 
-KernelAdvice advise_kernel(const KernelSourceProfile& k, const nlohmann::json& launch) {
+KernelAdvice advise_kernel(const KernelSourceProfile& k, const nlohmann::json& launch,
+                           uint64_t pixels) {
   KernelAdvice out;
   out.name = k.name;
   out.function = k.function;
@@ -551,7 +554,7 @@ KernelAdvice advise_kernel(const KernelSourceProfile& k, const nlohmann::json& l
   out.launch = launch;
   std::vector<Candidate> cs;
   fp64_leftovers(k, cs, out.not_evaluated);
-  rmw_loop(k, launch, cs, out.not_evaluated);
+  rmw_loop(k, launch, pixels, cs, out.not_evaluated);
   local_memory(k, launch, cs, out.not_evaluated);
   uncoalesced(k, cs);
   bank_conflicts(k, cs);
@@ -579,6 +582,11 @@ KernelAdvice advise_kernel(const KernelSourceProfile& k, const nlohmann::json& l
 
 std::vector<KernelAdvice> advise_profile(const nlohmann::json& profile, const std::string& what) {
   check_source_profile_doc(profile, what);
+  uint64_t pixels = 0;
+  if (const nlohmann::json& s = profile.value("settings", nlohmann::json());
+      s.is_object() && s.value("width", nlohmann::json()).is_number_unsigned() &&
+      s.value("height", nlohmann::json()).is_number_unsigned())
+    pixels = s["width"].get<uint64_t>() * s["height"].get<uint64_t>();
   std::vector<KernelAdvice> out;
   for (const nlohmann::json& kj : profile["kernels"]) {
     KernelSourceProfile k;
@@ -587,7 +595,7 @@ std::vector<KernelAdvice> advise_profile(const nlohmann::json& profile, const st
     } catch (const std::exception& e) {
       throw std::runtime_error(what + ": " + e.what());
     }
-    out.push_back(advise_kernel(k, kj.value("launch", nlohmann::json())));
+    out.push_back(advise_kernel(k, kj.value("launch", nlohmann::json()), pixels));
   }
   return out;
 }
@@ -610,12 +618,13 @@ nlohmann::json kernel_advice_json(const KernelAdvice& k, size_t top) {
 
 }  // namespace
 
-nlohmann::json advice_for_kernels(const nlohmann::json& kernels, size_t top) {
+nlohmann::json advice_for_kernels(const nlohmann::json& kernels, size_t top, uint64_t pixels) {
   nlohmann::json out = nlohmann::json::array();
   for (const nlohmann::json& kj : kernels) {
-    nlohmann::json k = kernel_advice_json(
-        advise_kernel(kernel_source_profile_from_json(kj), kj.value("launch", nlohmann::json())),
-        top);
+    nlohmann::json k =
+        kernel_advice_json(advise_kernel(kernel_source_profile_from_json(kj),
+                                         kj.value("launch", nlohmann::json()), pixels),
+                           top);
     k.erase("launch");  // the kernel's own record has it
     out.push_back(std::move(k));
   }

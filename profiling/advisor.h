@@ -62,12 +62,15 @@ struct KernelAdvice {
 // Throws std::runtime_error (naming `what`, the profile's file) on a document of another schema
 // or a malformed kernel.
 std::vector<KernelAdvice> advise_profile(const nlohmann::json& profile, const std::string& what);
-KernelAdvice advise_kernel(const KernelSourceProfile& k, const nlohmann::json& launch);
+// `pixels`: the frame's, so that a kernel whose warps each render many pixels (persistent
+// threads) has its stores counted per warp of pixels, not per warp launched; 0 if unknown.
+KernelAdvice advise_kernel(const KernelSourceProfile& k, const nlohmann::json& launch,
+                           uint64_t pixels = 0);
 
 // The `advice` part of a source profile: per kernel of `kernels` (a profile's "kernels" array)
 // its top findings, as the advice document has them. Written by the collector into every
 // profile, so a report shows the findings without running the advisor.
-nlohmann::json advice_for_kernels(const nlohmann::json& kernels, size_t top);
+nlohmann::json advice_for_kernels(const nlohmann::json& kernels, size_t top, uint64_t pixels);
 
 // The advice document (docs/results-schema.md, "Advice schema"): `top` findings a kernel.
 nlohmann::json advice_json(const nlohmann::json& profile, const std::vector<KernelAdvice>& advice,

@@ -1029,7 +1029,7 @@ nlohmann::json collect_source_profile(const std::function<void()>& work,
   // The advisor's top findings per kernel (profiling/advisor.h), from what was just measured.
   // A failure here must not cost the measured profile: it is recorded instead.
   try {
-    doc["advice"] = advice_for_kernels(doc["kernels"], kAdviceFindings);
+    doc["advice"] = advice_for_kernels(doc["kernels"], kAdviceFindings, options.pixels);
   } catch (const std::exception& e) {
     doc["advice"] = {{"error", e.what()}};
   }

@@ -33,6 +33,8 @@ struct SourceCollectOptions {
   int sampling_period_log2 = 0;
   // Check the per-line sums against the range profiler's <metric>.sum of the same frame.
   bool kernel_level_check = true;
+  // The frame's pixels, for the advisor's per-pixel counts (0: unknown; see advisor.h).
+  uint64_t pixels = 0;
 };
 
 // The parts of a source-profile document (docs/results-schema.md) that come from the GPU:

@@ -128,6 +128,15 @@ TEST(Advisor, ARepeatedGlobalReadModifyWriteFiresWithOneStoreLeft) {
   EXPECT_NEAR(*f->gain, 0.8 * 200 / 1000, 1e-12);  // (1 - 1/5) of the line's 200 samples
 }
 
+TEST(Advisor, APersistentKernelsStoresAreCountedPerWarpOfPixels) {
+  // 20 warps launched, each rendering 5 warps of pixels: 100 stores are one a pixel.
+  LineProfile l = plain_line(20, {{"selected", 100}});
+  l.counters[kGlobalLd] = l.counters[kGlobalSt] = 100;
+  const KernelSourceProfile k = kernel_of({l});
+  EXPECT_NE(find(advise_kernel(k, launch()), "global-rmw-loop"), nullptr);
+  EXPECT_EQ(find(advise_kernel(k, launch(), /*pixels=*/3200), "global-rmw-loop"), nullptr);
+}
+
 TEST(Advisor, AdjacentReadModifyWriteLinesAreOneFinding) {
   std::vector<LineProfile> lines;
   for (uint32_t n : {40u, 41u, 42u, 60u}) {
