@@ -27,6 +27,10 @@ import tempfile
 PAIRS = [("cuda-baseline", "cuda-fixed"), ("cuda-fixed", "cuda-iterative"),
          ("cuda-iterative", "cuda-shared"), ("cuda-bvh-general", "cuda-bvh")]
 RATIO_RANGE = (0.7, 1.4)
+# The band is widened by this many of the measured gain's standard uncertainties, so that a gain
+# within the timing noise (cuda-fixed against cuda-baseline: 0.3% on an H100) is judged by the
+# noise, not by a ratio of two numbers near zero.
+NOISE_SIGMAS = 2.0
 TOP = 5
 # The paper's three fixes and where cuda-baseline has them (docs/paper-scenes.md): the fp64
 # leftovers on the lines whose fp64 cuda-fixed removed, the framebuffer's read-modify-write in
@@ -80,6 +84,29 @@ def fp64_lines_fixed(baseline: dict, fixed: dict) -> tuple[bool, str]:
                        else f"{len(wrong)} of its lines still run fp64 in cuda-fixed")
 
 
+def gain_uncertainty(results: dict, before: str, after: str) -> float:
+    """The standard uncertainty of 1 - t_after / t_before from the two records' kernel-time
+    noise: each median's relative uncertainty taken as rel_noise / sqrt(runs) x 1.25 (the
+    median's efficiency against the mean), added in quadrature."""
+    def rel(variant):
+        for r in results.get("records", []):
+            if r.get("status") == "ok" and (r.get("params") or {}).get("variant") == variant:
+                st = (r.get("timing") or {}).get("kernel_ms_stats") or {}
+                runs = (r.get("timing") or {}).get("runs") or len(
+                    (r.get("timing") or {}).get("kernel_ms") or []) or 1
+                return 1.25 * float(st.get("rel_noise") or 0.0) / max(runs, 1) ** 0.5
+        return 0.0
+    return (rel(before) ** 2 + rel(after) ** 2) ** 0.5
+
+
+def judged(predicted: float, measured: float | None, u: float) -> bool:
+    """Within RATIO_RANGE of the measured gain, the band widened by NOISE_SIGMAS x u."""
+    if measured is None:
+        return False
+    lo, hi = sorted((RATIO_RANGE[0] * measured, RATIO_RANGE[1] * measured))
+    return lo - NOISE_SIGMAS * u <= predicted <= hi + NOISE_SIGMAS * u
+
+
 def run(argv: list[str]) -> int:
     ap = argparse.ArgumentParser(prog="advisor_check.py", description=__doc__.split("\n")[0])
     ap.add_argument("folder")
@@ -95,6 +122,8 @@ def run(argv: list[str]) -> int:
                  for b, f in PAIRS]
         with open(profile_path(a.folder, "cuda-fixed"), encoding="utf-8") as f:
             fixed_profile = json.load(f)
+        with open(times, encoding="utf-8") as f:
+            results = json.load(f)
     except (InputError, OSError, json.JSONDecodeError) as e:
         print(f"advisor_check: error: {e}", file=sys.stderr)
         return 2
@@ -103,23 +132,25 @@ def run(argv: list[str]) -> int:
     out = [f"# raylab advise against measured fixes ({gpu}, {commit})", "",
            f"Profiles and times: `{a.folder}` (the paper's workload, "
            f"{base.get('settings_summary', '?')}). Check: the predicted gain within "
-           f"{RATIO_RANGE[0]} to {RATIO_RANGE[1]} of the measured one for every pair; on "
+           f"{RATIO_RANGE[0]} to {RATIO_RANGE[1]} of the measured one for every pair, the band "
+           f"widened by {NOISE_SIGMAS:g} standard uncertainties (u) of the measured gain; on "
            "cuda-baseline, the paper's three fixes among the top five findings, the fp64 one on "
            "lines where cuda-fixed runs no fp64.", "",
-           "| pair | fixed findings | introduced | predicted gain | measured gain | ratio | ok |",
-           "|---|---|---|---|---|---|---|"]
+           "| pair | fixed findings | introduced | predicted gain | measured gain | u | ratio | ok |",
+           "|---|---|---|---|---|---|---|---|"]
     failed = 0
     for (b, f), doc in zip(PAIRS, pairs):
         p = doc["pair"]
         ratio = p.get("estimate_over_measured")
-        ok = ratio is not None and RATIO_RANGE[0] <= ratio <= RATIO_RANGE[1]
+        u = gain_uncertainty(results, b, f)
+        ok = judged(p["predicted_gain"], p.get("measured_gain"), u)
         failed += not ok
         fixed = "; ".join(f"{x['title']} {pct(x['estimate']['gain'])}" for x in p["fixed"]) or "none"
         intro = "; ".join(f"{x['title']} {pct(x['estimate']['gain'])}"
                           for x in p["introduced"]) or "none"
         out.append(f"| {f} against {b} | {fixed} | {intro} | {pct(p['predicted_gain'])}"
                    f"{' (bounds)' if p['includes_bounds'] else ''} | {pct(p['measured_gain'])} "
-                   f"({p['before_ms']:.3g} -> {p['after_ms']:.3g} ms) | "
+                   f"({p['before_ms']:.3g} -> {p['after_ms']:.3g} ms) | {pct(u)} | "
                    f"{'-' if ratio is None else f'{ratio:.2f}'} | {'yes' if ok else 'NO'} |")
     top = base["kernels"][0]["findings"][:TOP]
     causes = [x["cause"] for x in top]

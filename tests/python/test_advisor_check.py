@@ -78,6 +78,7 @@ def filler():
 
 
 def folder(tmp_path, measured=None):
+    tmp_path.mkdir(parents=True, exist_ok=True)
     """Six profiles and their times, each pair's "after" removing exactly one or two causes:
     - cuda-baseline (1100 samples): fp64 (100 math_pipe_throttle samples at a fp64 share of
       1/4: 25), the framebuffer's RMW (5 stores a warp: 4/5 of 100 = 80), local memory (a
@@ -143,7 +144,7 @@ def test_exact_predictions_pass_and_the_record_is_written(tmp_path):
     assert [r.split(" |")[0] for r in rows] == [
         "| cuda-fixed against cuda-baseline", "| cuda-iterative against cuda-fixed",
         "| cuda-shared against cuda-iterative", "| cuda-bvh against cuda-bvh-general"]
-    assert all(r.endswith("| 1.00 | yes |") for r in rows), rows
+    assert all(r.endswith("| 0.0% | 1.00 | yes |") for r in rows), rows
     assert "9.5%" in rows[0] and "11.1%" in rows[1] and "9.4%" in rows[2] and "6.2%" in rows[3]
     for cause in ("fp64-leftovers", "global-rmw-loop", "local-memory"):
         verdict = next(ln for ln in text.splitlines() if ln.startswith(f"- {cause}"))
@@ -156,6 +157,22 @@ def test_a_prediction_far_from_the_measurement_fails(tmp_path):
     assert p.returncode == 1
     row = next(ln for ln in p.stdout.splitlines() if ln.startswith("| cuda-fixed against"))
     assert row.endswith("| NO |")
+
+
+def test_a_gain_within_the_noise_is_judged_by_the_noise(tmp_path):
+    # cuda-fixed measured 1% faster where 9.5% is predicted: a ratio of 9.5, but with 3% noise
+    # on each of 10 runs (u = 1.25 x 3% / sqrt(10) x sqrt(2) = 1.7%) the band reaches 1.4% +
+    # 3.4%: still a fail; with 12% noise (u = 6.7%) it reaches 14.8%: a pass.
+    for noise, verdict in ((0.03, "NO"), (0.12, "yes")):
+        d = folder(tmp_path / str(noise), {"cuda-fixed": 99.0})
+        results = json.loads((d / "advisor-pairs.json").read_text())
+        for r in results["records"]:
+            r["timing"]["kernel_ms_stats"]["rel_noise"] = noise
+            r["timing"]["runs"] = 10
+        (d / "advisor-pairs.json").write_text(json.dumps(results))
+        row = next(ln for ln in check(d).stdout.splitlines()
+                   if ln.startswith("| cuda-fixed against"))
+        assert row.endswith(f"| {verdict} |"), row
 
 
 def test_fp64_lines_that_still_run_fp64_after_the_fix_fail(tmp_path):
