@@ -16,6 +16,7 @@
 
 #include "experiments/results_writer.h"
 #include "experiments/sweep.h"
+#include "renderers/gcc_restrict_false_positive.h"
 #include "renderers/registry.h"
 
 namespace raylab {
@@ -404,7 +405,9 @@ std::string format_task_list(const std::vector<int>& tasks) {
   for (size_t i = 0; i < tasks.size();) {
     size_t j = i;
     while (j + 1 < tasks.size() && tasks[j + 1] == tasks[j] + 1) ++j;
+    RAYLAB_IGNORE_GCC_RESTRICT_BEGIN  // "x" + std::string: GCC 12's false -Wrestrict
     out += (out.empty() ? "" : ",") + std::to_string(tasks[i]);
+    RAYLAB_IGNORE_GCC_RESTRICT_END
     if (j > i) out += "-" + std::to_string(tasks[j]);
     i = j + 1;
   }

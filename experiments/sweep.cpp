@@ -4,6 +4,8 @@
 
 #include <set>
 
+#include "renderers/gcc_restrict_false_positive.h"
+
 namespace raylab {
 
 using nlohmann::json;
@@ -24,9 +26,11 @@ json Point::params(const ExperimentSpec& spec) const {
 std::string Point::label(const ExperimentSpec& spec) const {
   std::string text = variant + " " + spec.scenes.at(scene_index).name;
   if (spheres) text += " spheres=" + std::to_string(*spheres);
+  RAYLAB_IGNORE_GCC_RESTRICT_BEGIN  // "x" + std::string: GCC 12's false -Wrestrict
   text += " " + std::to_string(settings.width) + "x" + std::to_string(settings.height) +
           " spp=" + std::to_string(settings.spp) + " depth=" + std::to_string(settings.max_depth) +
           " seed=" + std::to_string(settings.seed);
+  RAYLAB_IGNORE_GCC_RESTRICT_END
   if (threads_is_axis) text += " threads=" + std::to_string(settings.threads);
   return text;
 }

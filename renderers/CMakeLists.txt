@@ -10,10 +10,15 @@ endif()
 
 add_library(raylab_renderers STATIC registry.cpp builtin_variants.cpp ${RAYLAB_CORE_SOURCES} ${RAYLAB_SCENE_SOURCES}
                                     ${RAYLAB_CPU_SOURCES})
-target_include_directories(raylab_renderers PUBLIC ${PROJECT_SOURCE_DIR} ${STB_INCLUDE_DIR})
+target_include_directories(raylab_renderers PUBLIC ${PROJECT_SOURCE_DIR})
+target_include_directories(raylab_renderers SYSTEM PUBLIC ${STB_INCLUDE_DIR})
 target_link_libraries(raylab_renderers
   PUBLIC nlohmann_json::nlohmann_json OpenMP::OpenMP_CXX
   PRIVATE raylab_warnings tinyobjloader::tinyobjloader PNG::PNG)
+# bvh_build.cpp passes 32-byte aligned nodes by value, and GCC notes at every build that the ABI
+# of such parameters changed in GCC 4.6 (-Wpsabi): nothing raylab links was built by an older GCC.
+set_source_files_properties(scene/bvh_build.cpp PROPERTIES COMPILE_OPTIONS
+                            $<$<CXX_COMPILER_ID:GNU>:-Wno-psabi>)
 if(RAYLAB_HAVE_NVTX)
   target_link_libraries(raylab_renderers PUBLIC CUDA::nvtx3)
   target_compile_definitions(raylab_renderers PUBLIC RAYLAB_HAVE_NVTX=1)

@@ -11,6 +11,8 @@
 #include <cstring>
 #include <sstream>
 
+#include "renderers/gcc_restrict_false_positive.h"
+
 namespace raylab {
 namespace {
 
@@ -62,7 +64,9 @@ std::string check_coordinates(const std::vector<std::string>& tokens) {
     return "has " + std::to_string(tokens.size()) + " coordinate" +
            (tokens.size() == 1 ? "" : "s") + ", expected x y z";
   for (size_t k = 0; k < 3; ++k) {
+    RAYLAB_IGNORE_GCC_RESTRICT_BEGIN  // "x" + std::string: GCC 12's false -Wrestrict
     const std::string shown = "'" + tokens[k].substr(0, 40) + "'";
+    RAYLAB_IGNORE_GCC_RESTRICT_END
     const char* axis = k == 0 ? "x" : (k == 1 ? "y" : "z");
     if (!is_decimal_number(tokens[k])) {
       const double v = std::strtod(tokens[k].c_str(), nullptr);
@@ -145,8 +149,10 @@ std::string first_lines(const std::string& s, size_t max_lines) {
 ObjMesh parse_obj_mesh(const std::string& text, const std::string& shown_path) {
   ObjMesh mesh;
   auto error = [&](int line, const std::string& message) {
+    RAYLAB_IGNORE_GCC_RESTRICT_BEGIN  // "x" + std::string: GCC 12's false -Wrestrict
     mesh.errors.push_back(shown_path + (line > 0 ? ":" + std::to_string(line) : "") + ": " +
                           message);
+    RAYLAB_IGNORE_GCC_RESTRICT_END
   };
   const StatementLines lines = find_statement_lines(text);
 

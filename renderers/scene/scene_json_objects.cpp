@@ -10,6 +10,7 @@
 #include <numbers>
 #include <vector>
 
+#include "renderers/gcc_restrict_false_positive.h"
 #include "renderers/scene/validate.h"
 
 namespace raylab::scene_json {
@@ -280,11 +281,13 @@ void SceneReader::add_mesh(const ObjMesh& mesh, const Transform& t, uint32_t mat
     const auto& tri = mesh.triangles[k];
     if (triangle_is_degenerate(positions[tri[0]], positions[tri[1]], positions[tri[2]])) {
       const int line = mesh.triangle_line[k];
+      RAYLAB_IGNORE_GCC_RESTRICT_BEGIN  // "x" + std::string: GCC 12's false -Wrestrict
       log_.add(place,
                shown + (line > 0 ? ":" + std::to_string(line) : "") +
                    ": face has zero area (its vertices coincide or are collinear" +
                    (t.scale.x == 1 && t.scale.y == 1 && t.scale.z == 1 ? ")"
                                                                        : ", after the transform)"));
+      RAYLAB_IGNORE_GCC_RESTRICT_END
       continue;
     }
     kept.push_back(tri);

@@ -3,6 +3,8 @@
 #include <exception>
 #include <utility>
 
+#include "renderers/gcc_restrict_false_positive.h"
+
 namespace raylab::scene_json {
 namespace {
 
@@ -141,7 +143,9 @@ class SceneSax {
     }
     json& parent = *stack_.back().node;
     if (parent.is_array()) {
+      RAYLAB_IGNORE_GCC_RESTRICT_BEGIN  // "x" + std::string: GCC 12's false -Wrestrict
       if (step) *step = "[" + std::to_string(parent.size()) + "]";
+      RAYLAB_IGNORE_GCC_RESTRICT_END
       parent.push_back(std::move(value));
       return &parent.back();
     }

@@ -324,7 +324,9 @@ void check_quick_acceptance(const Vec4f& s, uint32_t seed) {
         const bool sq = intersect_sphere<P, Query::Shadow>(s, ray, far_only, t_max, &ts_quick);
         ++decisions;
         ASSERT_EQ(sf, sq) << "shadow decision at t_max = t (1 + " << above << "), ray " << i;
-        if (sf) ASSERT_EQ(ts_full, ts_quick) << "ray " << i;
+        if (sf) {  // braces: ASSERT_EQ is an if/else of its own
+          ASSERT_EQ(ts_full, ts_quick) << "ray " << i;
+        }
       }
     }
   }
