@@ -70,11 +70,21 @@ if(RAYLAB_HAVE_CUDA AND TARGET CUDA::cupti)
   set(RAYLAB_HAVE_CUPTI ON)
 endif()
 
-# Warnings on our code only.
+# Warnings on our code only: every target of ours links raylab_warnings, and third-party headers
+# come in as system headers (the distribution's, imported targets', the CUDA toolkit's, STB's),
+# where the compilers do not warn. RAYLAB_WERROR (on in the ci preset) makes a warning in our code
+# an error, in C++ and in .cu files (the host compiler's and nvcc's own), so that CI fails on a
+# new one; it stays off elsewhere, so that another machine's newer compiler (the device's) with
+# warnings of its own still builds.
+option(RAYLAB_WERROR "Warnings in raylab's own code are errors (the ci preset turns it on)" OFF)
 add_library(raylab_warnings INTERFACE)
 target_compile_options(raylab_warnings INTERFACE
   $<$<COMPILE_LANGUAGE:CXX>:-Wall -Wextra -Wpedantic -Wno-missing-field-initializers>
   $<$<COMPILE_LANGUAGE:CUDA>:-Xcompiler=-Wall,-Wextra --expt-relaxed-constexpr>)
+if(RAYLAB_WERROR)
+  target_compile_options(raylab_warnings INTERFACE $<$<COMPILE_LANGUAGE:CXX>:-Werror>
+                         $<$<COMPILE_LANGUAGE:CUDA>:-Xcompiler=-Werror -Werror=all-warnings>)
+endif()
 # Line tables in every CUDA object, in every build type: raylab profile --source maps PCs to
 # file:line through them, and -lineinfo leaves the SASS unchanged (unlike -G).
 add_compile_options($<$<COMPILE_LANGUAGE:CUDA>:-lineinfo>)
