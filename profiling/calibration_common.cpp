@@ -48,8 +48,14 @@ std::string CalibrationWork::summary() const {
   const std::string resident =
       resident_percent_ == 25 ? "a quarter-L2 buffer"
                               : "a buffer of " + std::to_string(resident_percent_) + "% of the L2";
-  return "(" + std::to_string(kStreamSweeps) + " sweeps over 8x the L2, " + resident + " read " +
-         std::to_string(kResidentRepeats) + "x)";
+  // Appended from a std::string: "(" + std::string draws GCC 12's false -Wrestrict at -O3.
+  return std::string("(")
+      .append(std::to_string(kStreamSweeps))
+      .append(" sweeps over 8x the L2, ")
+      .append(resident)
+      .append(" read ")
+      .append(std::to_string(kResidentRepeats))
+      .append("x)");
 }
 
 #ifndef RAYLAB_HAVE_CUDA

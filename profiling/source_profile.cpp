@@ -476,8 +476,9 @@ std::string format_top_lines(const KernelSourceProfile& k, size_t top) {
     std::string divergent = "-";
     if (f.divergent_branch_targets) {
       divergent = std::to_string(*f.divergent_branch_targets);
+      // Appended in two steps: " " + std::string draws GCC 12's false -Wrestrict at -O3.
       if (f.divergent_share && *f.divergent_branch_targets)
-        divergent += " " + pct(f.divergent_share);
+        divergent.append(" ").append(pct(f.divergent_share));
     }
     std::snprintf(buf, sizeof buf, "  %-34s %-44s %8s %8s %7s %10s %8s  %s\n", where.c_str(),
                   shorten(l->code.value_or("?"), 44).c_str(), pct(f.sample_share).c_str(),
