@@ -152,13 +152,14 @@ run_step() {  # name, directory for its logs
     advisor-profiles) ensure_raylab "$dir" || return 1
       local paper=(--scene scenes/paper-benchmark.json --width 1280 --height 720 --depth 5)
       local v rc=0
+      # The times first: without them no profile can be checked.
+      "$bin" run experiments/specs/advisor-pairs.json -o "$dir/advisor-pairs.json" --force || rc=1
       for v in cuda-baseline cuda-shared; do
         "$bin" profile --source "${paper[@]}" --spp 5 --variant "$v" \
           --json "$dir/source-$v.json" || rc=1
       done
       "$bin" profile --source "${paper[@]}" --spp 1 --variant cuda-bvh --against cuda-bvh-general \
         --top 25 --json "$dir/source-cuda-bvh-1spp.json" || rc=1
-      "$bin" run experiments/specs/advisor-pairs.json -o "$dir/advisor-pairs.json" --force || rc=1
       return $rc ;;
     source-smoke) { cmake --preset gpu -DBUILD_TESTING=OFF && cmake --build --preset gpu \
         --target raylab -j "$(nproc)"; } >"$dir/build.log" 2>&1 || { tail -n 30 "$dir/build.log"; return 1; }
