@@ -10,6 +10,8 @@
 // ones (shade_node + combine) draw the same numbers and give the same image.
 #pragma once
 
+#include <type_traits>
+
 #include "camera.h"
 #include "features.h"
 #include "intersect.h"
@@ -36,6 +38,23 @@ RAYLAB_HD RAYLAB_INLINE Vec3<T> combine(const NodeShading<T>& n, const Vec3<T>& 
   if (n.kt > T(0)) c += refracted * n.kt;
   return c;
 }
+
+// How many shadow rays of one hit point a batch holds (local_shading below).
+constexpr uint32_t kShadowBatchSize = 8;
+
+// Whether Accel traces a hit point's shadow rays together: a host Accel that says so with
+// `static constexpr bool kShadowBatches = true` and has
+//   template <typename P, typename Sample>
+//   static uint32_t occluded_batch(const SceneView&, const Ray<float>& from, const Sample* s,
+//                                  uint32_t count);
+// which returns bit i set where the ray from `from`'s origin (leaving its origin_prim, inside or
+// not) along s[i].to_light is occluded before s[i].dist, for i < count <= kShadowBatchSize. The
+// samples come light by light (s[i].light, ascending).
+template <typename A, typename = void>
+struct TracesShadowBatches : std::false_type {};
+template <typename A>
+struct TracesShadowBatches<A, std::void_t<decltype(A::kShadowBatches)>>
+    : std::bool_constant<A::kShadowBatches> {};
 
 template <typename P, typename Accel = BruteForce, uint32_t Features = kAllFeatures>
 struct Tracer {
@@ -123,16 +142,42 @@ struct Tracer {
 
   // One node: closest hit, local shading, and the child rays (weights zero past max_depth).
   RAYLAB_HD NodeShading<T> shade_node(const Ray<T>& ray, uint32_t depth, uint32_t node) {
-    NodeShading<T> out;
     ++rays;
     const Hit<T> hit = Accel::template closest<P>(scene, ray, T(3.0e38f));
+    return shade_hit(ray, hit, depth, node);
+  }
+
+  // shade_node for a ray whose closest hit is known (a host renderer that traces camera rays in
+  // packets, renderers/cpu/tile_tracer.h, counts the ray itself).
+  RAYLAB_HD RAYLAB_FORCE_INLINE NodeShading<T> shade_hit(const Ray<T>& ray, const Hit<T>& hit,
+                                                         uint32_t depth, uint32_t node) {
+    NodeShading<T> out;
     if (!hit.found()) {
       out.local = Vec3<T>(scene.background);
       return out;
     }
     out.hit = true;
+    const SurfaceHit h = surface_hit(ray, hit);
+    out.local = local_shading(h.sp.p, h.above, h.offset, h.n, ray.dir, hit.prim,
+                              h.is_sphere && !h.front, *h.m, node);
+    if (depth >= max_depth) return out;
+    spawn_children(ray, hit, h, node, &out);
+    return out;
+  }
 
-    // The hit point with its rounding error bound (intersect.h), and its geometric normal.
+  // What the shading needs of a hit: the point with its rounding error bound (intersect.h) and
+  // its geometric normal, the normal on the arrival side, the material, and where rays leaving
+  // on that side start.
+  struct SurfaceHit {
+    SurfacePoint<T> sp;
+    bool is_sphere, front;
+    Vec3<T> n;
+    const Material* m;
+    T offset;
+    Vec3<T> above;
+  };
+
+  RAYLAB_HD RAYLAB_FORCE_INLINE SurfaceHit surface_hit(const Ray<T>& ray, const Hit<T>& hit) const {
     SurfacePoint<T> sp;
     uint32_t material;
     const bool is_sphere = !kTriangles || hit.prim < scene.sphere_count;
@@ -146,47 +191,51 @@ struct Tracer {
                              ray, hit.t);
       material = scene.triangle_material[i];
     }
-    const Vec3<T>& p = sp.p;
     // Shade the side the ray arrived on. `front` is false inside a sphere or behind a triangle.
     const bool front = dot(sp.normal, ray.dir) < T(0);
     const Vec3<T> n = front ? sp.normal : -sp.normal;
-    const Material& m = scene.materials[material];
     // Rays leave from outside the point's error box, on the side they leave (docs/model.md,
     // "Spawning rays"): shadow and reflected rays on the arrival side, refracted rays beyond.
     const T offset = offset_distance(n, sp.error);
-    const Vec3<T> above = offset_origin(p, n, offset);
+    const Vec3<T> above = offset_origin(sp.p, n, offset);
+    return {sp, is_sphere, front, n, &scene.materials[material], offset, above};
+  }
 
-    out.local = local_shading(p, above, offset, n, ray.dir, hit.prim, is_sphere && !front, m, node);
-
-    if (depth >= max_depth) return out;
+  // The reflected and refracted rays of a hit, with their weights, into *out.
+  RAYLAB_HD RAYLAB_FORCE_INLINE void spawn_children(const Ray<T>& ray, const Hit<T>& hit,
+                                                    const SurfaceHit& h, uint32_t node,
+                                                    NodeShading<T>* out) const {
+    const Vec3<T>& p = h.sp.p;
+    const Vec3<T>& n = h.n;
+    const Material& m = *h.m;
     const Vec3<T> mirror = ray.dir - n * (T(2) * dot(ray.dir, n));
     if (kReflection && m.reflectivity > 0) {
-      out.kr = T(m.reflectivity);
+      out->kr = T(m.reflectivity);
       Vec3<T> dir = mirror;
       if (kGlossy && m.glossiness > 0)
         dir = perturb(mirror, n, T(m.glossiness), node, Purpose::GlossyReflection, true);
       // A reflected ray stays on the arrival side: inside a sphere it reflects back inside.
-      out.reflected = spawn(above, dir, hit.prim, is_sphere && !front);
+      out->reflected = spawn(h.above, dir, hit.prim, h.is_sphere && !h.front);
     }
     if (kRefraction && m.transparency > 0) {
-      out.kt = T(m.transparency);
+      out->kt = T(m.transparency);
       // Entering: eta = 1/ior; leaving: eta = ior (the paper's 1.1 is the default ior).
-      const T eta = front ? T(1) / T(m.ior) : T(m.ior);
+      const T eta = h.front ? T(1) / T(m.ior) : T(m.ior);
       const T cos_i = -dot(ray.dir, n);
       const T k = T(1) - eta * eta * (T(1) - cos_i * cos_i);
       if (k < T(0)) {
         // Total internal reflection: all of it reflects (the paper took sqrt(k < 0): NaN).
-        out.refracted = spawn(above, mirror, hit.prim, is_sphere && !front);
+        out->refracted = spawn(h.above, mirror, hit.prim, h.is_sphere && !h.front);
       } else {
         Vec3<T> dir = normalize(ray.dir * eta + n * (eta * cos_i - math_sqrt(k)));
         if (kGlossy && m.glossy_transparency > 0)
           dir = perturb(dir, n, T(m.glossy_transparency), node, Purpose::GlossyRefraction, false);
         // The refracted ray crosses the surface: entering a sphere it is inside, leaving it
         // is outside.
-        out.refracted = spawn(offset_origin(p, -n, offset), dir, hit.prim, is_sphere && front);
+        out->refracted =
+            spawn(offset_origin(p, -n, h.offset), dir, hit.prim, h.is_sphere && h.front);
       }
     }
-    return out;
   }
 
   // A ray from `origin` (already offset off its surface) that remembers the primitive it
@@ -213,76 +262,136 @@ struct Tracer {
     return above == same_side ? d : dir;
   }
 
+  // One light sample as the shading sees it: the direction and length of its shadow ray, the
+  // radiance it brings, N.L, and the light's index.
+  struct LightSample {
+    Vec3<T> to_light;
+    T dist;
+    Vec3<T> radiance;
+    T n_dot_l;
+    uint32_t light;
+  };
+
+  // Sample (sx, sy) of light li (of n_side x n_side; 1 x 1 but for an area light) seen from p,
+  // into *s: false when it gives nothing there (below the tangent plane, or N.L <= 0), so needs
+  // no shadow ray.
+  RAYLAB_HD RAYLAB_FORCE_INLINE bool light_sample(const Light& light, uint32_t li, uint32_t sx,
+                                                  uint32_t sy, uint32_t n_side, const Vec3<T>& p,
+                                                  T offset, const Vec3<T>& n, uint32_t node,
+                                                  LightSample* s) const {
+    const bool area = kArea && light.kind == LightKind::Area;
+    Vec3<T> to_light;
+    T dist = T(3.0e38f);
+    Vec3<T> radiance = Vec3<T>(light.color) * T(light.intensity);
+    if (kDirectional && light.kind == LightKind::Directional) {
+      to_light = -Vec3<T>(light.direction);
+    } else {
+      Vec3<T> target(light.position);
+      if (area) {
+        // Stratified: one jittered sample in each of the n x n cells (the paper stepped y by
+        // the x index and divided the blocked count by n instead of n*n).
+        const T sample_weight = T(1) / T(n_side * n_side);
+        const Random4 r =
+            draw(key, node, Purpose::AreaLightSample, (li << 12) | (sy * n_side + sx));
+        const T u = (T(sx) + T(to_unit_float(r.v[0]))) / T(n_side) - T(0.5);
+        const T v = (T(sy) + T(to_unit_float(r.v[1]))) / T(n_side) - T(0.5);
+        target = target + Vec3<T>(light.u_axis) * u + Vec3<T>(light.v_axis) * v;
+        radiance = radiance * sample_weight;
+      }
+      const Vec3<T> d = target - p;
+      // A light no higher above the point's tangent plane than the point's own error bound
+      // lies on the surface at this precision, the light at the point itself included: it
+      // gives nothing, as N.L = 0 in that plane (docs/model.md, "Lights at zero distance"),
+      // and its direction, undefined at the point, is never formed.
+      if (!(dot(n, d) > offset)) return false;
+      dist = length(d);
+      to_light = d * (T(1) / dist);
+      if (!area) radiance = radiance * (T(1) / (dist * dist));
+      if (kSpot && light.kind == LightKind::Spot) {
+        const T cos_a = -dot(to_light, Vec3<T>(light.direction));
+        const T lo = T(light.cos_outer), hi = T(light.cos_inner);
+        T f = hi > lo ? (cos_a - lo) / (hi - lo) : (cos_a >= hi ? T(1) : T(0));
+        f = f < T(0) ? T(0) : (f > T(1) ? T(1) : f);
+        radiance = radiance * (f * f * (T(3) - T(2) * f));
+      }
+    }
+    const T n_dot_l = dot(n, to_light);
+    if (n_dot_l <= T(0)) return false;
+    *s = {to_light, dist, radiance, n_dot_l, li};
+    return true;
+  }
+
+  // What a visible light sample adds: Blinn-Phong diffuse and specular, times its radiance.
+  RAYLAB_HD RAYLAB_FORCE_INLINE static Vec3<T> lit(const LightSample& s, const Material& m,
+                                                   const Vec3<T>& diffuse, const Vec3<T>& specular,
+                                                   const Vec3<T>& n, const Vec3<T>& view) {
+    Vec3<T> contribution = diffuse * (T(m.kd) * s.n_dot_l);
+    if (m.ks > 0) {
+      const Vec3<T> h = normalize(s.to_light + view);
+      const T n_dot_h = dot(n, h);
+      if (n_dot_h > T(0))
+        contribution += specular * T(T(m.ks) * math_pow(Lit(n_dot_h), Lit(m.shininess)));
+    }
+    return contribution * s.radiance;
+  }
+
   // Ambient plus, per light sample that sees the point, Blinn-Phong diffuse and specular.
   // The view vector is the incoming ray's (the paper used the camera's for every bounce).
   // p: the point; above: where its shadow rays start (offset along n); offset: how far the
   // point's error box reaches along n.
+  //
+  // Over a host Accel that traces a hit point's shadow rays together (TracesShadowBatches,
+  // renderers/cpu/bvh8_packet.h), the samples wait in `batch` until it is full or the lights
+  // are done, then go as one query, and the visible ones are added in their order: the same sum
+  // as one ray at a time. Every other Accel (the GPU's among them) shoots each as it comes.
   RAYLAB_HD Vec3<T> local_shading(const Vec3<T>& p, const Vec3<T>& above, T offset,
                                   const Vec3<T>& n, const Vec3<T>& in_dir, uint32_t prim,
                                   bool inside, const Material& m, uint32_t node) {
     const Vec3<T> diffuse(m.diffuse), specular(m.specular);
     Vec3<T> c = diffuse * Vec3<T>(scene.ambient) * T(m.ka);
     const Vec3<T> view = -in_dir;
+    constexpr bool kBatches = TracesShadowBatches<Accel>::value;
+    LightSample batch[kBatches ? kShadowBatchSize : 1];
+    uint32_t pending = 0;
     for (uint32_t li = 0; li < scene.light_count; ++li) {
       const Light& light = scene.lights[li];
-      const bool area = kArea && light.kind == LightKind::Area;
-      const uint32_t n_side = area ? light.samples : 1;
-      const T sample_weight = T(1) / T(n_side * n_side);
+      const uint32_t n_side = kArea && light.kind == LightKind::Area ? light.samples : 1;
       for (uint32_t sy = 0; sy < n_side; ++sy) {
         for (uint32_t sx = 0; sx < n_side; ++sx) {
-          Vec3<T> to_light;
-          T dist = T(3.0e38f);
-          Vec3<T> radiance = Vec3<T>(light.color) * T(light.intensity);
-          if (kDirectional && light.kind == LightKind::Directional) {
-            to_light = -Vec3<T>(light.direction);
-          } else {
-            Vec3<T> target(light.position);
-            if (area) {
-              // Stratified: one jittered sample in each of the n x n cells (the paper stepped
-              // y by the x index and divided the blocked count by n instead of n*n).
-              const Random4 r =
-                  draw(key, node, Purpose::AreaLightSample, (li << 12) | (sy * n_side + sx));
-              const T u = (T(sx) + T(to_unit_float(r.v[0]))) / T(n_side) - T(0.5);
-              const T v = (T(sy) + T(to_unit_float(r.v[1]))) / T(n_side) - T(0.5);
-              target = target + Vec3<T>(light.u_axis) * u + Vec3<T>(light.v_axis) * v;
-              radiance = radiance * sample_weight;
-            }
-            const Vec3<T> d = target - p;
-            // A light no higher above the point's tangent plane than the point's own error
-            // bound lies on the surface at this precision, the light at the point itself
-            // included: it gives nothing, as N.L = 0 in that plane (docs/model.md, "Lights at
-            // zero distance"), and its direction, undefined at the point, is never formed.
-            if (!(dot(n, d) > offset)) continue;
-            dist = length(d);
-            to_light = d * (T(1) / dist);
-            if (!area) radiance = radiance * (T(1) / (dist * dist));
-            if (kSpot && light.kind == LightKind::Spot) {
-              const T cos_a = -dot(to_light, Vec3<T>(light.direction));
-              const T lo = T(light.cos_outer), hi = T(light.cos_inner);
-              T s = hi > lo ? (cos_a - lo) / (hi - lo) : (cos_a >= hi ? T(1) : T(0));
-              s = s < T(0) ? T(0) : (s > T(1) ? T(1) : s);
-              radiance = radiance * (s * s * (T(3) - T(2) * s));
-            }
-          }
-          const T n_dot_l = dot(n, to_light);
-          if (n_dot_l <= T(0)) continue;
+          LightSample s;
+          if (!light_sample(light, li, sx, sy, n_side, p, offset, n, node, &s)) continue;
           // Shadow rays stop at the light: occluders behind it cast no shadow (the paper
           // tested every object at any distance).
           ++rays;
-          if (Accel::template occluded<P>(scene, spawn(above, to_light, prim, inside), dist))
-            continue;
-          Vec3<T> contribution = diffuse * (T(m.kd) * n_dot_l);
-          if (m.ks > 0) {
-            const Vec3<T> h = normalize(to_light + view);
-            const T n_dot_h = dot(n, h);
-            if (n_dot_h > T(0))
-              contribution += specular * T(T(m.ks) * math_pow(Lit(n_dot_h), Lit(m.shininess)));
+          if constexpr (kBatches) {
+            batch[pending++] = s;
+            if (pending == kShadowBatchSize)
+              add_visible(batch, &pending, above, prim, inside, m, n, view, &c);
+          } else {
+            if (Accel::template occluded<P>(scene, spawn(above, s.to_light, prim, inside), s.dist))
+              continue;
+            c += lit(s, m, diffuse, specular, n, view);
           }
-          c += contribution * radiance;
         }
       }
     }
+    if constexpr (kBatches)
+      if (pending > 0) add_visible(batch, &pending, above, prim, inside, m, n, view, &c);
     return c;
+  }
+
+  // A batch's shadow rays traced together (host only: see TracesShadowBatches), and what each
+  // visible sample adds, added to *c in the samples' order (so the sum rounds as one ray at a
+  // time does); empties the batch.
+  void add_visible(const LightSample* batch, uint32_t* count, const Vec3<T>& above, uint32_t prim,
+                   bool inside, const Material& m, const Vec3<T>& n, const Vec3<T>& view,
+                   Vec3<T>* c) const {
+    const Vec3<T> diffuse(m.diffuse), specular(m.specular);
+    const uint32_t occluded = Accel::template occluded_batch<P>(
+        scene, spawn(above, Vec3<T>(), prim, inside), batch, *count);
+    for (uint32_t i = 0; i < *count; ++i)
+      if (!((occluded >> i) & 1u)) *c += lit(batch[i], m, diffuse, specular, n, view);
+    *count = 0;
   }
 };
 

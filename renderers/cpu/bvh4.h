@@ -102,18 +102,22 @@ struct Bvh4Ray {
 // (bvh.h): a primitive test accepts t < limit, t_max at first, then the float after the best t,
 // so an equal t is seen and the lower primitive id kept; children near first; a deferred child
 // whose entry is beyond the best hit is dropped.
+//
+// From the subtree of reference `start` (a node or a leaf; 0, the root, for a whole query) with
+// the best hit so far `hit` ({t_max, kNoPrimitive} for none): the packet traversal
+// (bvh8_packet.h) hands the lanes it has left few of to this one, each with its own best hit.
 template <typename WideRay, uint32_t Features, typename P>
-inline Hit<float> wide_closest(const SceneView& scene, const typename WideRay::Node* nodes,
-                               const uint32_t* prims, const Ray<float>& ray, float t_max) {
+inline Hit<float> wide_closest_from(const SceneView& scene, const typename WideRay::Node* nodes,
+                                    const uint32_t* prims, const Ray<float>& ray, float t_max,
+                                    uint32_t start, Hit<float> hit) {
   constexpr uint32_t W = WideRay::Node::kWidth;
   WideRay box_ray(ray);
-  box_ray.set_limit(t_max);  // the box test culls beyond the best hit: hit.t
-  Hit<float> hit{t_max, kNoPrimitive};
-  float limit = t_max;
+  box_ray.set_limit(hit.t);  // the box test culls beyond the best hit: hit.t
+  float limit = hit.found() ? bvh_next_up(hit.t) : t_max;
   uint32_t stack_ref[kBvhWideStackSize<W>];
   float stack_entry[kBvhWideStackSize<W>];
   uint32_t sp = 0;
-  uint32_t ref = 0;  // the root, interior
+  uint32_t ref = start;
   alignas(32) float entries[W];
   for (;;) {
     if (bvh4_is_leaf(ref)) {
@@ -177,17 +181,26 @@ inline Hit<float> wide_closest(const SceneView& scene, const typename WideRay::N
   return hit;
 }
 
-// Any hit before t_max: stops at the first. Leaf children are tested as soon as their box is
-// hit; of the interior children, the nearest next, the others deferred.
 template <typename WideRay, uint32_t Features, typename P>
-inline bool wide_occluded(const SceneView& scene, const typename WideRay::Node* nodes,
-                          const uint32_t* prims, const Ray<float>& ray, float t_max) {
+inline Hit<float> wide_closest(const SceneView& scene, const typename WideRay::Node* nodes,
+                               const uint32_t* prims, const Ray<float>& ray, float t_max) {
+  return wide_closest_from<WideRay, Features, P>(scene, nodes, prims, ray, t_max, 0,
+                                                 {t_max, kNoPrimitive});
+}
+
+// Any hit before t_max: stops at the first. Leaf children are tested as soon as their box is
+// hit; of the interior children, the nearest next, the others deferred. From the subtree of
+// reference `start` (0 for a whole query), as wide_closest_from.
+template <typename WideRay, uint32_t Features, typename P>
+inline bool wide_occluded_from(const SceneView& scene, const typename WideRay::Node* nodes,
+                               const uint32_t* prims, const Ray<float>& ray, float t_max,
+                               uint32_t start) {
   constexpr uint32_t W = WideRay::Node::kWidth;
   WideRay box_ray(ray);
   box_ray.set_limit(t_max);
   uint32_t stack[kBvhWideStackSize<W>];
   uint32_t sp = 0;
-  uint32_t ref = 0;
+  uint32_t ref = start;
   alignas(32) float entries[W];
   const auto leaf_occludes = [&](uint32_t leaf) {
     const uint32_t first = bvh4_leaf_first(leaf), end = first + bvh4_leaf_count(leaf);
@@ -246,6 +259,12 @@ inline bool wide_occluded(const SceneView& scene, const typename WideRay::Node* 
     ref = stack[--sp];
   }
   return false;
+}
+
+template <typename WideRay, uint32_t Features, typename P>
+inline bool wide_occluded(const SceneView& scene, const typename WideRay::Node* nodes,
+                          const uint32_t* prims, const Ray<float>& ray, float t_max) {
+  return wide_occluded_from<WideRay, Features, P>(scene, nodes, prims, ray, t_max, 0);
 }
 
 // AVX2 from here to the pop: only what is defined here is compiled for it. The tracer's own

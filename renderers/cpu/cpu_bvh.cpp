@@ -18,10 +18,22 @@ namespace {
 template <typename Accel>
 using CpuBvh = CpuRenderer<Fp32, CpuThreading::OpenMP, Accel, CpuKernels::Specialised>;
 
+template <typename Accel>
 std::unique_ptr<Renderer> make_wide(uint32_t width) {
-  auto r = std::make_unique<CpuBvh<Bvh4Accel>>("cpu-bvh");
+  auto r = std::make_unique<CpuBvh<Accel>>("cpu-bvh");
   r->accel().width = width;
   return r;
+}
+
+// Packets over the 8-wide tree unless RAYLAB_CPU_PACKETS=off (one ray at a time, as before
+// them: for comparison).
+std::unique_ptr<Renderer> make_wide(uint32_t width) {
+  const char* v = std::getenv("RAYLAB_CPU_PACKETS");
+  const std::string packets = v ? v : "";
+  if (packets.empty() || packets == "on") return make_wide<Bvh4PacketAccel>(width);
+  if (packets == "off") return make_wide<Bvh4Accel>(width);
+  throw std::invalid_argument("RAYLAB_CPU_PACKETS=" + packets +
+                              ": expected on (the default) or off");
 }
 
 }  // namespace

@@ -20,6 +20,8 @@
 #include "renderers/core/tracer.h"
 #include "renderers/cpu/bvh4.h"
 #include "renderers/cpu/bvh4_build.h"
+#include "renderers/cpu/bvh8_packet.h"
+#include "renderers/cpu/tile_tracer.h"
 #include "renderers/renderer.h"
 #include "renderers/scene/bvh_build.h"
 
@@ -46,6 +48,10 @@ struct AccelForFeatures<BvhAccel, Features> {
 template <uint32_t Features>
 struct AccelForFeatures<Bvh4Accel, Features> {
   using type = Bvh4AccelT<Features>;
+};
+template <uint32_t Features>
+struct AccelForFeatures<Bvh4PacketAccel, Features> {
+  using type = Bvh4PacketAccelT<Features>;
 };
 
 // What prepare() builds for an Accel and attaches to the view the tracer reads. The primary
@@ -110,6 +116,10 @@ struct AccelStructure<Bvh4Accel> {
   }
 };
 
+// Bvh4PacketAccel: the same trees, traced in packets where the tree is 8-wide (bvh8_packet.h).
+template <>
+struct AccelStructure<Bvh4PacketAccel> : AccelStructure<Bvh4Accel> {};
+
 template <typename P, CpuThreading Threading, typename Accel = BruteForce,
           CpuKernels Kernels = CpuKernels::General, PathWalk Walk = PathWalk::Recursive>
 class CpuRenderer final : public Renderer {
@@ -118,6 +128,10 @@ class CpuRenderer final : public Renderer {
   // render_pixel (tracer.h) compiled for one feature set.
   using PixelFn = Vec3<Real> (*)(const SceneView&, uint32_t, uint32_t, uint32_t, uint32_t, uint32_t,
                                  uint32_t, uint64_t, uint64_t*);
+
+  // TileTracer::render compiled for one feature set.
+  using TileFn = void (*)(const SceneView&, uint32_t, uint32_t, uint32_t, uint32_t, uint32_t,
+                          uint32_t, uint64_t, Vec3<Real>*, uint64_t*);
 
   explicit CpuRenderer(const char* name) : name_(name) {}
 
@@ -131,6 +145,9 @@ class CpuRenderer final : public Renderer {
     kernel_set_ = Kernels == CpuKernels::Specialised ? specialised_feature_set(scene.features())
                                                      : kAllFeatures;
     pixel_ = pixel_fn_for(kernel_set_);
+    tile_ = tile_fn_for(kernel_set_);
+    if constexpr (TracesPacketTiles<Accel>::value)
+      if (!Accel::traces_packets(view_)) tile_ = nullptr;
   }
 
   // The feature set the tracer was compiled for, as prepare() picked it.
@@ -168,7 +185,9 @@ class CpuRenderer final : public Renderer {
       if (settings_.progress && finished % 4096 == 0)
         settings_.progress(double(finished) / pixel_count);
     };
-    if constexpr (Threading == CpuThreading::OpenMP) {
+    if (tile_) {
+      render_tiles(image, &rays, report);
+    } else if constexpr (Threading == CpuThreading::OpenMP) {
       const int threads = settings_.threads > 0 ? settings_.threads : omp_get_max_threads();
 #pragma omp parallel for schedule(dynamic, 64) reduction(+ : rays) num_threads(threads)
       for (int64_t index = 0; index < int64_t(pixel_count); ++index) {
@@ -192,6 +211,41 @@ class CpuRenderer final : public Renderer {
  private:
   static constexpr bool kFp64 = std::is_same_v<Real, double>;
 
+  // The image in tiles of kTileWidth x kTileHeight pixels (tile_tracer.h), OpenMP over tiles.
+  template <typename Report>
+  void render_tiles(Image& image, uint64_t* total_rays, const Report& report) {
+    const uint32_t tiles_x = (width_ + kTileWidth - 1) / kTileWidth;
+    const uint64_t tile_count = uint64_t(tiles_x) * ((height_ + kTileHeight - 1) / kTileHeight);
+    const uint64_t pixel_count = uint64_t(width_) * height_;
+    const int threads = Threading == CpuThreading::OpenMP
+                            ? (settings_.threads > 0 ? settings_.threads : omp_get_max_threads())
+                            : 1;
+    uint64_t rays = 0;
+    std::atomic<uint64_t> done{0};
+#pragma omp parallel for schedule(dynamic, 8) reduction(+ : rays) num_threads(threads)
+    for (int64_t index = 0; index < int64_t(tile_count); ++index) {
+      const uint32_t x0 = uint32_t(uint64_t(index) % tiles_x) * kTileWidth;
+      const uint32_t y0 = uint32_t(uint64_t(index) / tiles_x) * kTileHeight;
+      Vec3<Real> colour[kPacketWidth];
+      tile_(view_, width_, height_, x0, y0, settings_.spp, settings_.max_depth, settings_.seed,
+            colour, &rays);
+      uint32_t pixels = 0;
+      for (uint32_t lane = 0; lane < kPacketWidth; ++lane) {
+        const uint32_t x = x0 + lane % kTileWidth, y = y0 + lane / kTileWidth;
+        if (x >= width_ || y >= height_) continue;
+        const Vec3<Real>& c = colour[lane];
+        image.pixels[uint64_t(y) * width_ + x] = Vec3f(float(c.x), float(c.y), float(c.z));
+        ++pixels;
+      }
+      const uint64_t before = done.fetch_add(pixels, std::memory_order_relaxed);
+      // One report a 4096 pixels, as the pixel loop's.
+      if (omp_get_thread_num() == 0 && (before + pixels) / 4096 != before / 4096)
+        report((before + pixels) / 4096 * 4096);
+    }
+    (void)pixel_count;
+    *total_rays += rays;
+  }
+
   // Threads write distinct pixels of image and fp64_, both sized before the loop.
   void shade(Image& image, uint64_t index, uint64_t* rays) {
     const uint32_t x = uint32_t(index % width_), y = uint32_t(index / width_);
@@ -214,8 +268,28 @@ class CpuRenderer final : public Renderer {
     }
   }
 
+  // The tile tracer for an Accel with packet queries (TracesPacketTiles) in float; else null,
+  // and render() goes pixel by pixel.
+  template <size_t I = 0>
+  static TileFn tile_fn_for(uint32_t set) {
+    if constexpr (!std::is_same_v<Real, float> ||
+                  !TracesPacketTiles<typename AccelForFeatures<Accel, kAllFeatures>::type>::value) {
+      return nullptr;
+    } else if constexpr (Kernels == CpuKernels::General ||
+                         I == std::size(kSpecialisedFeatureSets)) {
+      return &TileTracer<P, typename AccelForFeatures<Accel, kAllFeatures>::type,
+                         kAllFeatures>::render;
+    } else {
+      constexpr uint32_t kSet = kSpecialisedFeatureSets[I];
+      if (set == kSet)
+        return &TileTracer<P, typename AccelForFeatures<Accel, kSet>::type, kSet>::render;
+      return tile_fn_for<I + 1>(set);
+    }
+  }
+
   const char* name_;
   PixelFn pixel_ = nullptr;
+  TileFn tile_ = nullptr;
   uint32_t kernel_set_ = kAllFeatures;
   SceneView view_;
   AccelStructure<Accel> accel_;  // what view_'s acceleration fields point into

@@ -1,0 +1,238 @@
+// The shared tracer (renderers/core/tracer.h) over tiles of 4 x 2 pixels, for a host Accel with
+// packet queries (TracesPacketTiles: Bvh4PacketAccelT, bvh8_packet.h): each sample's eight
+// camera rays traced as one packet, their hit points shaded together, with the shadow rays of
+// neighbouring pixels towards the same light traced as packets of eight (two hit points' four
+// samples of a 2 x 2 area light, or eight points' rays to a point light), and each pixel's
+// reflected and refracted rays followed by the tracer's own recursion (whose hit points batch
+// their shadow rays per light, tracer.h).
+//
+// The same image as render_pixel, sample for sample: every ray is the one the recursion shoots,
+// each query answers as the single-ray one does (bvh8_packet.h), the random numbers are keyed by
+// (pixel, sample, node) as there, and every sum is taken in the recursion's order: a pixel's
+// light samples are added to its colour light by light and sample by sample, its samples to its
+// sum one after the other. Only the order in which the tile's pixels do their work differs.
+#pragma once
+
+#include <cstdint>
+#include <type_traits>
+
+#include "renderers/core/camera.h"
+#include "renderers/core/tracer.h"
+#include "renderers/cpu/area_light_samples8.h"
+#include "renderers/cpu/ray_packet.h"
+
+namespace raylab {
+
+// Whether Accel traces packets of camera rays and of shadow rays from several origins: a host
+// Accel that says so with `static constexpr bool kPacketTiles = true` and has
+//   static bool traces_packets(const SceneView&);  // packets on this view, with AVX2
+//   template <typename P> static void closest_packet(const SceneView&, RayPacket8&, uint32_t lanes,
+//                                                    Hit<float>* hits);
+//   template <typename P> static uint32_t occluded_packet(const SceneView&, RayPacket8&,
+//                                                         uint32_t lanes);
+// (the lanes of `lanes` set in the packet; the rest of it theirs to complete). The tile tracer
+// runs only where traces_packets() says so: it draws area-light samples with AVX2.
+template <typename A, typename = void>
+struct TracesPacketTiles : std::false_type {};
+template <typename A>
+struct TracesPacketTiles<A, std::void_t<decltype(A::kPacketTiles)>>
+    : std::bool_constant<A::kPacketTiles> {};
+
+constexpr uint32_t kTileWidth = 4, kTileHeight = 2;
+static_assert(kTileWidth * kTileHeight == kPacketWidth, "a tile's camera rays are one packet");
+
+template <typename P, typename Accel, uint32_t Features>
+struct TileTracer {
+  using T = typename P::Real;
+  using PixelTracer = Tracer<P, Accel, Features>;
+  using LightSample = typename PixelTracer::LightSample;
+  using SurfaceHit = typename PixelTracer::SurfaceHit;
+  static_assert(std::is_same_v<T, float>, "packets trace float rays");
+
+  // The mean colour of each pixel of the tile whose top left pixel is (x0, y0), clipped to the
+  // image, into colour[lane] (lane = row * kTileWidth + column); its rays added to *rays.
+  static void render(const SceneView& scene, uint32_t width, uint32_t height, uint32_t x0,
+                     uint32_t y0, uint32_t spp, uint32_t max_depth, uint64_t seed, Vec3<T>* colour,
+                     uint64_t* rays) {
+    uint32_t lanes = 0;
+    for (uint32_t lane = 0; lane < kPacketWidth; ++lane)
+      if (x0 + lane % kTileWidth < width && y0 + lane / kTileWidth < height) lanes |= 1u << lane;
+    Vec3<T> sum[kPacketWidth];
+    for (uint32_t s = 0; s < spp; ++s) {
+      Vec3<T> c[kPacketWidth];
+      sample(scene, width, height, x0, y0, lanes, s, spp, max_depth, seed, c, rays);
+      for (uint32_t m = lanes; m != 0; m &= m - 1) {
+        const uint32_t lane = uint32_t(__builtin_ctz(m));
+        sum[lane] += c[lane];
+      }
+    }
+    for (uint32_t m = lanes; m != 0; m &= m - 1) {
+      const uint32_t lane = uint32_t(__builtin_ctz(m));
+      colour[lane] = sum[lane] * (T(1) / T(spp));
+    }
+  }
+
+ private:
+  static RngKey key_of(uint32_t width, uint32_t x0, uint32_t y0, uint32_t lane, uint32_t s,
+                       uint64_t seed) {
+    return {seed, (y0 + lane / kTileWidth) * width + x0 + lane % kTileWidth, s};
+  }
+
+  // Sample s of every pixel of the tile: trace(camera ray, 1, 1)'s colour, into c[lane].
+  static void sample(const SceneView& scene, uint32_t width, uint32_t height, uint32_t x0,
+                     uint32_t y0, uint32_t lanes, uint32_t s, uint32_t spp, uint32_t max_depth,
+                     uint64_t seed, Vec3<T>* c, uint64_t* rays) {
+    Ray<T> camera[kPacketWidth];
+    RayPacket8 pk;
+    for (uint32_t m = lanes; m != 0; m &= m - 1) {
+      const uint32_t lane = uint32_t(__builtin_ctz(m));
+      camera[lane] =
+          camera_ray<P>(scene.camera, width, height, x0 + lane % kTileWidth, y0 + lane / kTileWidth,
+                        spp, key_of(width, x0, y0, lane, s, seed));
+      pk.set(lane, camera[lane], T(3.0e38f));
+    }
+    Hit<T> hit[kPacketWidth];
+    Accel::template closest_packet<P>(scene, pk, lanes, hit);
+    *rays += uint64_t(__builtin_popcount(lanes));
+
+    // The hit points, and their local shading together.
+    const PixelTracer any(scene, key_of(width, x0, y0, uint32_t(__builtin_ctz(lanes)), s, seed),
+                          max_depth);
+    SurfaceHit h[kPacketWidth];
+    uint32_t hits = 0;
+    for (uint32_t m = lanes; m != 0; m &= m - 1) {
+      const uint32_t lane = uint32_t(__builtin_ctz(m));
+      if (!hit[lane].found()) {
+        c[lane] = Vec3<T>(scene.background);  // trace(): a miss is the background
+        continue;
+      }
+      h[lane] = any.surface_hit(camera[lane], hit[lane]);
+      hits |= 1u << lane;
+    }
+    if (hits == 0) return;
+    Vec3<T> local[kPacketWidth];
+    local_shading(scene, width, x0, y0, s, seed, max_depth, camera, hit, h, hits, local, rays);
+
+    // Each pixel's children by the recursion, then trace()'s combine.
+    for (uint32_t m = hits; m != 0; m &= m - 1) {
+      const uint32_t lane = uint32_t(__builtin_ctz(m));
+      PixelTracer tracer(scene, key_of(width, x0, y0, lane, s, seed), max_depth);
+      NodeShading<T> n;
+      n.hit = true;
+      n.local = local[lane];
+      if (1 < max_depth) tracer.spawn_children(camera[lane], hit[lane], h[lane], 1, &n);
+      Vec3<T> reflected{}, refracted{};
+      if (n.kr > T(0)) reflected = tracer.trace(n.reflected, 2, 2);
+      if (n.kt > T(0)) refracted = tracer.trace(n.refracted, 2, 3);
+      c[lane] = combine(n, reflected, refracted);
+      *rays += tracer.rays;
+    }
+  }
+
+  // local_shading (tracer.h) of node 1 of every lane of `hits`, into local[lane]: per light, in
+  // chunks of up to kPacketWidth of its samples, each lane's samples of the chunk, then their
+  // shadow rays in packets of eight (lane by lane, so a packet holds neighbouring pixels'), then
+  // each lane's visible samples added in order.
+  static void local_shading(const SceneView& scene, uint32_t width, uint32_t x0, uint32_t y0,
+                            uint32_t s, uint64_t seed, uint32_t max_depth, const Ray<T>* camera,
+                            const Hit<T>* hit, const SurfaceHit* h, uint32_t hits, Vec3<T>* local,
+                            uint64_t* rays) {
+    for (uint32_t m = hits; m != 0; m &= m - 1) {
+      const uint32_t lane = uint32_t(__builtin_ctz(m));
+      const Material& mat = *h[lane].m;
+      local[lane] = Vec3<T>(mat.diffuse) * Vec3<T>(scene.ambient) * T(mat.ka);
+    }
+    struct Pending {
+      LightSample sample;
+      uint32_t lane;
+    };
+    Pending pending[kPacketWidth * kPacketWidth];
+    for (uint32_t li = 0; li < scene.light_count; ++li) {
+      const Light& light = scene.lights[li];
+      const uint32_t n_side =
+          has_feature(Features, kFeatureAreaLight) && light.kind == LightKind::Area ? light.samples
+                                                                                    : 1;
+      const uint32_t samples = n_side * n_side;
+      const bool area = has_feature(Features, kFeatureAreaLight) && light.kind == LightKind::Area;
+      // light_sample's radiance of an area light's sample, the same for each.
+      const Vec3<T> area_radiance =
+          Vec3<T>(light.color) * T(light.intensity) * (T(1) / T(n_side * n_side));
+      for (uint32_t first = 0; first < samples; first += kPacketWidth) {
+        const uint32_t last = first + kPacketWidth < samples ? first + kPacketWidth : samples;
+        uint32_t count = 0;
+        if (area) {
+          // Eight (pixel, sample) pairs at a time, lane by lane, in light_sample's order.
+          AreaSampleInputs in{};
+          uint32_t pair_lane[kPacketWidth];
+          uint32_t pairs = 0;
+          const auto draw_pairs = [&] {
+            AreaSampleOutputs out;
+            const uint32_t valid =
+                area_light_samples8(light, li, n_side, seed, s, 1, in, (1u << pairs) - 1, &out);
+            for (uint32_t i = 0; i < pairs; ++i) {
+              if (!((valid >> i) & 1u)) continue;
+              const Vec3<T> to_light(out.to_light[0][i], out.to_light[1][i], out.to_light[2][i]);
+              pending[count++] = {{to_light, out.dist[i], area_radiance, out.n_dot_l[i], li},
+                                  pair_lane[i]};
+            }
+            pairs = 0;
+          };
+          for (uint32_t m = hits; m != 0; m &= m - 1) {
+            const uint32_t lane = uint32_t(__builtin_ctz(m));
+            const SurfaceHit& hp = h[lane];
+            for (uint32_t j = first; j < last; ++j) {
+              in.pixel[pairs] = key_of(width, x0, y0, lane, s, seed).pixel;
+              in.sx[pairs] = j % n_side;
+              in.sy[pairs] = j / n_side;
+              const T p[3] = {hp.sp.p.x, hp.sp.p.y, hp.sp.p.z}, n[3] = {hp.n.x, hp.n.y, hp.n.z};
+              for (uint32_t a = 0; a < 3; ++a) {
+                in.p[a][pairs] = p[a];
+                in.n[a][pairs] = n[a];
+              }
+              in.offset[pairs] = hp.offset;
+              pair_lane[pairs++] = lane;
+              if (pairs == kPacketWidth) draw_pairs();
+            }
+          }
+          if (pairs > 0) draw_pairs();
+        } else {
+          for (uint32_t m = hits; m != 0; m &= m - 1) {
+            const uint32_t lane = uint32_t(__builtin_ctz(m));
+            const PixelTracer tracer(scene, key_of(width, x0, y0, lane, s, seed), max_depth);
+            for (uint32_t j = first; j < last; ++j) {
+              LightSample ls;
+              if (tracer.light_sample(light, li, j % n_side, j / n_side, n_side, h[lane].sp.p,
+                                      h[lane].offset, h[lane].n, 1, &ls))
+                pending[count++] = {ls, lane};
+            }
+          }
+        }
+        *rays += count;
+        uint64_t visible[kPacketWidth] = {};  // bit i of word w: pending[w * 8 + i] is lit
+        for (uint32_t begin = 0; begin < count; begin += kPacketWidth) {
+          const uint32_t end = begin + kPacketWidth < count ? begin + kPacketWidth : count;
+          RayPacket8 pk;
+          for (uint32_t i = begin; i < end; ++i) {
+            const SurfaceHit& hp = h[pending[i].lane];
+            pk.set(i - begin,
+                   PixelTracer::spawn(hp.above, pending[i].sample.to_light,
+                                      hit[pending[i].lane].prim, hp.is_sphere && !hp.front),
+                   pending[i].sample.dist);
+          }
+          const uint32_t packet = (1u << (end - begin)) - 1;
+          visible[begin / kPacketWidth] =
+              packet & ~Accel::template occluded_packet<P>(scene, pk, packet);
+        }
+        for (uint32_t i = 0; i < count; ++i) {
+          if (!((visible[i / kPacketWidth] >> (i % kPacketWidth)) & 1u)) continue;
+          const uint32_t lane = pending[i].lane;
+          const Material& mat = *h[lane].m;
+          local[lane] += PixelTracer::lit(pending[i].sample, mat, Vec3<T>(mat.diffuse),
+                                          Vec3<T>(mat.specular), h[lane].n, -camera[lane].dir);
+        }
+      }
+    }
+  }
+};
+
+}  // namespace raylab
