@@ -39,12 +39,13 @@ const VariantInfo& Registry::get(const std::string& name) const {
 
 const std::vector<KnownVariant>& known_variants() {
   static const std::vector<KnownVariant> list = {
-      {"reference", Device::Cpu},         {"cpu-baseline", Device::Cpu},
-      {"cpu-omp", Device::Cpu},           {"cpu-bvh", Device::Cpu},
-      {"cpu-embree", Device::Cpu},        {"cuda-baseline", Device::Cuda},
-      {"cuda-fixed", Device::Cuda},       {"cuda-iterative", Device::Cuda},
-      {"cuda-shared", Device::Cuda},      {"cuda-bvh", Device::Cuda},
-      {"cuda-bvh-general", Device::Cuda}, {"cuda-reference", Device::Cuda},
+      {"reference", Device::Cpu},       {"cpu-baseline", Device::Cpu},
+      {"cpu-omp", Device::Cpu},         {"cpu-bvh", Device::Cpu},
+      {"cpu-embree", Device::Cpu},      {"cpu-embree-packet", Device::Cpu},
+      {"cuda-baseline", Device::Cuda},  {"cuda-fixed", Device::Cuda},
+      {"cuda-iterative", Device::Cuda}, {"cuda-shared", Device::Cuda},
+      {"cuda-bvh", Device::Cuda},       {"cuda-bvh-general", Device::Cuda},
+      {"cuda-reference", Device::Cuda},
   };
   return list;
 }

@@ -34,40 +34,66 @@ void sphere_bounds(const RTCBoundsFunctionArguments* args) {
   b->upper_z = hi.z;
 }
 
+// Lane i of an N-wide callback's rays as the tracer made it: the query's single ray, or the
+// lane of its packet that the Embree ray's id names; with the query's t_max for it.
+Ray<float> query_ray(const EmbreeQuery& q, const RTCRayN* rays, unsigned N, unsigned i,
+                     float* t_max) {
+  if (!q.packet) {
+    *t_max = q.t_max;
+    return *q.ray;
+  }
+  const uint32_t lane = RTCRayN_id(const_cast<RTCRayN*>(rays), N, i);
+  *t_max = q.packet->t_max[lane];
+  return q.packet->ray(lane);
+}
+
 // intersect.h's test with BruteForce's self-intersection rules: the sphere a ray leaves
 // outwards is skipped, the one it leaves inwards counts with its far root only; Q picks the
 // rounding rules near the ray's ends. True with t in (0, t_max).
 template <Query Q>
-bool sphere_hit(const EmbreeQuery& q, uint32_t prim, float t_max, float* t) {
-  const Ray<float>& ray = *q.ray;
+bool sphere_hit(const SceneView& scene, const Ray<float>& ray, uint32_t prim, float t_max,
+                float* t) {
   const bool self = prim == ray.origin_prim;
   if (self && !ray.origin_inside) return false;
-  return intersect_sphere<Fp32, Q>(q.scene->spheres[prim], ray, self, t_max, t);
+  return intersect_sphere<Fp32, Q>(scene.spheres[prim], ray, self, t_max, t);
 }
 
-// rtcIntersect1 only: Embree calls with N == 1 (packets would need a ray per lane in the query).
+// Any N: one lane of rtcIntersect1, the valid lanes of a packet.
 void sphere_intersect(const RTCIntersectFunctionNArguments* args) {
-  if (args->N != 1 || !args->valid[0]) return;
   const EmbreeQuery& q = query_of(args->context);
-  RTCRayHit* rh = reinterpret_cast<RTCRayHit*>(args->rayhit);
-  float t;
-  // t < tfar: an equal t keeps the hit found first.
-  if (!sphere_hit<Query::Closest>(q, args->primID, rh->ray.tfar, &t)) return;
-  rh->ray.tfar = t;
-  rh->hit.Ng_x = rh->hit.Ng_y = rh->hit.Ng_z = 0.0f;  // the tracer computes its own normal
-  rh->hit.u = rh->hit.v = 0.0f;
-  rh->hit.primID = args->primID;
-  rh->hit.geomID = args->geomID;
-  rh->hit.instID[0] = args->context->instID[0];
+  RTCRayN* rays = RTCRayHitN_RayN(args->rayhit, args->N);
+  RTCHitN* hits = RTCRayHitN_HitN(args->rayhit, args->N);
+  for (unsigned i = 0; i < args->N; ++i) {
+    if (!args->valid[i]) continue;
+    float t_max;
+    const Ray<float> ray = query_ray(q, rays, args->N, i, &t_max);
+    float t;
+    // t < tfar: an equal t keeps the hit found first.
+    if (!sphere_hit<Query::Closest>(*q.scene, ray, args->primID, RTCRayN_tfar(rays, args->N, i),
+                                    &t))
+      continue;
+    RTCRayN_tfar(rays, args->N, i) = t;
+    // The tracer computes its own normal.
+    RTCHitN_Ng_x(hits, args->N, i) = RTCHitN_Ng_y(hits, args->N, i) =
+        RTCHitN_Ng_z(hits, args->N, i) = 0.0f;
+    RTCHitN_u(hits, args->N, i) = RTCHitN_v(hits, args->N, i) = 0.0f;
+    RTCHitN_primID(hits, args->N, i) = args->primID;
+    RTCHitN_geomID(hits, args->N, i) = args->geomID;
+    RTCHitN_instID(hits, args->N, i, 0) = args->context->instID[0];
+  }
 }
 
 void sphere_occluded(const RTCOccludedFunctionNArguments* args) {
-  if (args->N != 1 || !args->valid[0]) return;
   const EmbreeQuery& q = query_of(args->context);
-  RTCRay* ray = reinterpret_cast<RTCRay*>(args->ray);
-  float t;
-  if (sphere_hit<Query::Shadow>(q, args->primID, ray->tfar, &t))
-    ray->tfar = -std::numeric_limits<float>::infinity();
+  for (unsigned i = 0; i < args->N; ++i) {
+    if (!args->valid[i]) continue;
+    float t_max;
+    const Ray<float> ray = query_ray(q, args->ray, args->N, i, &t_max);
+    float t;
+    if (sphere_hit<Query::Shadow>(*q.scene, ray, args->primID, RTCRayN_tfar(args->ray, args->N, i),
+                                  &t))
+      RTCRayN_tfar(args->ray, args->N, i) = -std::numeric_limits<float>::infinity();
+  }
 }
 
 // The triangle a ray leaves is not hit again (a plane is not hit twice): reject it, whatever t
@@ -84,20 +110,22 @@ void triangle_filter(const RTCFilterFunctionNArguments* args) {
   const SceneView& scene = *q.scene;
   for (unsigned i = 0; i < args->N; ++i) {
     if (args->valid[i] != -1) continue;
+    float t_max;
+    const Ray<float> ray = query_ray(q, args->ray, args->N, i, &t_max);
     const uint32_t prim = scene.sphere_count + RTCHitN_primID(args->hit, args->N, i);
-    if (prim == q.ray->origin_prim || !(RTCRayN_tfar(args->ray, args->N, i) > 0.0f)) {
+    if (prim == ray.origin_prim || !(RTCRayN_tfar(args->ray, args->N, i) > 0.0f)) {
       args->valid[i] = 0;
       continue;
     }
     const Vec3u tri = scene.triangles[prim - scene.sphere_count];
     const RayTriangle<float> r =
-        ray_triangle(scene.vertices[tri.x], scene.vertices[tri.y], scene.vertices[tri.z], *q.ray);
+        ray_triangle(scene.vertices[tri.x], scene.vertices[tri.y], scene.vertices[tri.z], ray);
     if (r.det == 0.0f) {  // the ray lies in the triangle's plane: no crossing to take
       args->valid[i] = 0;
       continue;
     }
     const float t = r.t_scaled / r.det, e = triangle_t_error(r);
-    if (!(t > e) || (Q == Query::Shadow && !(t + e < q.t_max))) args->valid[i] = 0;
+    if (!(t > e) || (Q == Query::Shadow && !(t + e < t_max))) args->valid[i] = 0;
   }
 }
 

@@ -36,9 +36,13 @@
 // near the ray's ends (judged on our own t for that triangle); the sphere callback is
 // intersect_sphere with BruteForce's rules.
 //
-// One ray at a time (rtcIntersect1 per tracer ray) keeps the tracer, and so the shading, the
-// one every variant runs; Embree's packet (rtcIntersect4/8/16) or stream (rtcIntersect1M) APIs
-// over the pixels' rays are a possible speed-up that would need a wavefront tracer.
+// EmbreeAccel traces one ray at a time (rtcIntersect1 / rtcOccluded1 per tracer ray).
+// EmbreePacketAccel (cpu-embree-packet) traces the same rays where the tracer has them together
+// through Embree's 8-wide packet API: a tile's camera rays by rtcIntersect8, the shadow rays of
+// neighbouring pixels towards a light and of one hit point by rtcOccluded8 (tile_tracer.h,
+// tracer.h's shadow batches), with RTC_INTERSECT_CONTEXT_FLAG_COHERENT; the rest one at a time.
+// The callbacks take any N: each lane's ray as the tracer made it is the query's packet's lane
+// named by the Embree ray's id.
 #pragma once
 
 #include <embree3/rtcore.h>
@@ -58,8 +62,9 @@ namespace raylab {
 struct EmbreeQuery {
   RTCIntersectContext context;
   const SceneView* scene;
-  const Ray<float>* ray;
-  float t_max;  // the query's: a shadow ray's light distance, for the filter's end rule
+  const Ray<float>* ray;  // a single-ray query's ray; null for a packet's
+  float t_max;            // the query's: a shadow ray's light distance, for the filter's end rule
+  const RayPacket8* packet = nullptr;  // a packet query's rays, lane = the Embree ray's id
 };
 static_assert(std::is_standard_layout_v<EmbreeQuery>, "callbacks cast the context back");
 
@@ -165,6 +170,104 @@ struct EmbreeAccel {
   }
 };
 
+// EmbreeAccel with Embree's packet queries for the tracer's shadow batches and packet tiles
+// (tracer.h, tile_tracer.h): the same scene, callbacks and rules.
+struct EmbreePacketAccel : EmbreeAccel {
+  static constexpr bool kShadowBatches = true;
+  static constexpr bool kPacketTiles = true;
+
+  // The tile tracer draws area-light samples with AVX2 (tile_tracer.h).
+  static bool traces_packets(const SceneView& scene) {
+    return scene.host_accel != nullptr && cpu_has_avx2();
+  }
+
+  template <typename P>
+  static uint32_t occluded_packet(const SceneView& scene, RayPacket8& pk, uint32_t lanes) {
+    static_assert(std::is_same_v<typename P::Real, float>, "Embree traces float rays");
+    RTCScene rtc = static_cast<RTCScene>(const_cast<void*>(scene.host_accel));
+    EmbreeQuery query;
+    start_packet_query(scene, pk, &query);
+    alignas(32) int valid[kPacketWidth];
+    RTCRay8 r;
+    set_rays(pk, lanes, valid, &r);
+    rtcOccluded8(valid, rtc, &query.context, &r);
+    uint32_t occluded = 0;
+    for (uint32_t lane = 0; lane < kPacketWidth; ++lane)
+      if (((lanes >> lane) & 1u) && r.tfar[lane] < 0.0f) occluded |= 1u << lane;
+    return occluded;
+  }
+
+  template <typename P>
+  static void closest_packet(const SceneView& scene, RayPacket8& pk, uint32_t lanes,
+                             Hit<float>* hits) {
+    static_assert(std::is_same_v<typename P::Real, float>, "Embree traces float rays");
+    RTCScene rtc = static_cast<RTCScene>(const_cast<void*>(scene.host_accel));
+    EmbreeQuery query;
+    start_packet_query(scene, pk, &query);
+    alignas(32) int valid[kPacketWidth];
+    RTCRayHit8 rh;
+    set_rays(pk, lanes, valid, &rh.ray);
+    for (uint32_t lane = 0; lane < kPacketWidth; ++lane) {
+      rh.hit.geomID[lane] = RTC_INVALID_GEOMETRY_ID;
+      rh.hit.primID[lane] = RTC_INVALID_GEOMETRY_ID;
+      rh.hit.instID[0][lane] = RTC_INVALID_GEOMETRY_ID;
+    }
+    rtcIntersect8(valid, rtc, &query.context, &rh);
+    for (uint32_t lane = 0; lane < kPacketWidth; ++lane) {
+      if (!((lanes >> lane) & 1u)) continue;
+      if (rh.hit.geomID[lane] == RTC_INVALID_GEOMETRY_ID) {
+        hits[lane] = {pk.t_max[lane], kNoPrimitive};
+        continue;
+      }
+      const uint32_t prim = rh.hit.geomID[lane] == EmbreeScene::kSphereGeometry
+                                ? rh.hit.primID[lane]
+                                : scene.sphere_count + rh.hit.primID[lane];
+      hits[lane] = {rh.ray.tfar[lane], prim};
+    }
+  }
+
+  // A hit point's shadow rays (tracer.h, TracesShadowBatches): one rtcOccluded8.
+  template <typename P, typename Sample>
+  static uint32_t occluded_batch(const SceneView& scene, const Ray<float>& from,
+                                 const Sample* samples, uint32_t count) {
+    RayPacket8 pk;
+    Ray<float> r = from;
+    for (uint32_t i = 0; i < count; ++i) {
+      r.dir = samples[i].to_light;
+      pk.set(i, r, samples[i].dist);
+    }
+    return occluded_packet<P>(scene, pk, (1u << count) - 1);
+  }
+
+ private:
+  static void start_packet_query(const SceneView& scene, const RayPacket8& pk, EmbreeQuery* query) {
+    rtcInitIntersectContext(&query->context);
+    query->context.flags = RTC_INTERSECT_CONTEXT_FLAG_COHERENT;
+    query->scene = &scene;
+    query->ray = nullptr;
+    query->t_max = 0;
+    query->packet = &pk;
+  }
+  // The packet's lanes of `lanes` as Embree's rays, t in (0, t_max) as set_ray, the lane as id.
+  static void set_rays(const RayPacket8& pk, uint32_t lanes, int* valid, RTCRay8* r) {
+    for (uint32_t lane = 0; lane < kPacketWidth; ++lane) {
+      valid[lane] = ((lanes >> lane) & 1u) ? -1 : 0;
+      r->org_x[lane] = pk.origin[0][lane];
+      r->org_y[lane] = pk.origin[1][lane];
+      r->org_z[lane] = pk.origin[2][lane];
+      r->tnear[lane] = 0.0f;
+      r->dir_x[lane] = pk.dir[0][lane];
+      r->dir_y[lane] = pk.dir[1][lane];
+      r->dir_z[lane] = pk.dir[2][lane];
+      r->time[lane] = 0.0f;
+      r->tfar[lane] = pk.t_max[lane];
+      r->mask[lane] = 0xffffffffu;
+      r->id[lane] = lane;
+      r->flags[lane] = 0;
+    }
+  }
+};
+
 // prepare() of CpuRenderer<P, Threading, EmbreeAccel>: the RTCScene, timed as the acceleration
 // structure's build.
 template <>
@@ -183,5 +286,8 @@ struct AccelStructure<EmbreeAccel> {
     return s;
   }
 };
+
+template <>
+struct AccelStructure<EmbreePacketAccel> : AccelStructure<EmbreeAccel> {};
 
 }  // namespace raylab

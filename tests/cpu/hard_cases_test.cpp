@@ -1,8 +1,9 @@
 // The numerically hard cases of docs/model.md, each a scene in scenes/hard/: they must render
 // without NaN, acne or leaks, and match the fp64 reference. Each test runs on every float CPU
 // variant: cpu-baseline and cpu-omp (the shared tracer over brute force), cpu-bvh (over the wide
-// BVHs) and cpu-embree where it is built (over Embree's own triangle test and traversal, which
-// must keep the same guarantees). The spawning cases (tests/support/hard_cases.h) run on the
+// BVHs, in packets), and cpu-embree and cpu-embree-packet where they are built (over Embree's
+// own triangle test and traversal, one ray at a time and in packets, which must keep the same
+// guarantees). The spawning cases (tests/support/hard_cases.h) run on the
 // reference too: each says what must be true of the image (analytic_oracle.h), which the
 // reference can fail as well as any variant.
 #include <gtest/gtest.h>
@@ -39,6 +40,7 @@ std::vector<std::string> variants_under_test() {
   std::vector<std::string> variants{"cpu-baseline", "cpu-omp", "cpu-bvh"};
 #ifdef RAYLAB_HAVE_EMBREE
   variants.push_back("cpu-embree");
+  variants.push_back("cpu-embree-packet");
 #endif
   return variants;
 }
