@@ -129,10 +129,9 @@ struct TileTracer {
     }
   }
 
-  // local_shading (tracer.h) of node 1 of every lane of `hits`, into local[lane]: per light, in
-  // chunks of up to kPacketWidth of its samples, each lane's samples of the chunk, then their
-  // shadow rays in packets of eight (lane by lane, so a packet holds neighbouring pixels'), then
-  // each lane's visible samples added in order.
+  // local_shading (tracer.h) of node 1 of every lane of `hits`, into local[lane]: light by light,
+  // each lane's samples, their shadow rays in packets of eight (lane by lane, so a packet holds
+  // neighbouring pixels'), then each lane's visible samples added in their order.
   static void local_shading(const SceneView& scene, uint32_t width, uint32_t x0, uint32_t y0,
                             uint32_t s, uint64_t seed, uint32_t max_depth, const Ray<T>* camera,
                             const Hit<T>* hit, const SurfaceHit* h, uint32_t hits, Vec3<T>* local,
@@ -142,95 +141,126 @@ struct TileTracer {
       const Material& mat = *h[lane].m;
       local[lane] = Vec3<T>(mat.diffuse) * Vec3<T>(scene.ambient) * T(mat.ka);
     }
-    struct Pending {
-      LightSample sample;
-      uint32_t lane;
-    };
-    Pending pending[kPacketWidth * kPacketWidth];
+    const Tile tile{scene, width, x0, y0, s, seed, max_depth, camera, hit, h, hits, local, rays};
     for (uint32_t li = 0; li < scene.light_count; ++li) {
       const Light& light = scene.lights[li];
-      const uint32_t n_side =
-          has_feature(Features, kFeatureAreaLight) && light.kind == LightKind::Area ? light.samples
-                                                                                    : 1;
-      const uint32_t samples = n_side * n_side;
-      const bool area = has_feature(Features, kFeatureAreaLight) && light.kind == LightKind::Area;
-      // light_sample's radiance of an area light's sample, the same for each.
-      const Vec3<T> area_radiance =
-          Vec3<T>(light.color) * T(light.intensity) * (T(1) / T(n_side * n_side));
-      for (uint32_t first = 0; first < samples; first += kPacketWidth) {
-        const uint32_t last = first + kPacketWidth < samples ? first + kPacketWidth : samples;
-        uint32_t count = 0;
-        if (area) {
-          // Eight (pixel, sample) pairs at a time, lane by lane, in light_sample's order.
-          AreaSampleInputs in{};
-          uint32_t pair_lane[kPacketWidth];
-          uint32_t pairs = 0;
-          const auto draw_pairs = [&] {
-            AreaSampleOutputs out;
-            const uint32_t valid =
-                area_light_samples8(light, li, n_side, seed, s, 1, in, (1u << pairs) - 1, &out);
-            for (uint32_t i = 0; i < pairs; ++i) {
-              if (!((valid >> i) & 1u)) continue;
-              const Vec3<T> to_light(out.to_light[0][i], out.to_light[1][i], out.to_light[2][i]);
-              pending[count++] = {{to_light, out.dist[i], area_radiance, out.n_dot_l[i], li},
-                                  pair_lane[i]};
-            }
-            pairs = 0;
-          };
-          for (uint32_t m = hits; m != 0; m &= m - 1) {
-            const uint32_t lane = uint32_t(__builtin_ctz(m));
-            const SurfaceHit& hp = h[lane];
-            for (uint32_t j = first; j < last; ++j) {
-              in.pixel[pairs] = key_of(width, x0, y0, lane, s, seed).pixel;
-              in.sx[pairs] = j % n_side;
-              in.sy[pairs] = j / n_side;
-              const T p[3] = {hp.sp.p.x, hp.sp.p.y, hp.sp.p.z}, n[3] = {hp.n.x, hp.n.y, hp.n.z};
-              for (uint32_t a = 0; a < 3; ++a) {
-                in.p[a][pairs] = p[a];
-                in.n[a][pairs] = n[a];
-              }
-              in.offset[pairs] = hp.offset;
-              pair_lane[pairs++] = lane;
-              if (pairs == kPacketWidth) draw_pairs();
-            }
-          }
-          if (pairs > 0) draw_pairs();
-        } else {
-          for (uint32_t m = hits; m != 0; m &= m - 1) {
-            const uint32_t lane = uint32_t(__builtin_ctz(m));
-            const PixelTracer tracer(scene, key_of(width, x0, y0, lane, s, seed), max_depth);
-            for (uint32_t j = first; j < last; ++j) {
-              LightSample ls;
-              if (tracer.light_sample(light, li, j % n_side, j / n_side, n_side, h[lane].sp.p,
-                                      h[lane].offset, h[lane].n, 1, &ls))
-                pending[count++] = {ls, lane};
-            }
-          }
+      if (has_feature(Features, kFeatureAreaLight) && light.kind == LightKind::Area)
+        area_light(tile, light, li);
+      else
+        other_light(tile, light, li);
+    }
+  }
+
+  // What the shading of a tile's hit points reads and writes.
+  struct Tile {
+    const SceneView& scene;
+    uint32_t width, x0, y0, s;
+    uint64_t seed;
+    uint32_t max_depth;
+    const Ray<T>* camera;
+    const Hit<T>* hit;
+    const SurfaceHit* h;
+    uint32_t hits;
+    Vec3<T>* local;
+    uint64_t* rays;
+  };
+
+  // What a visible sample of lane `lane` adds, added to its colour.
+  static void add_lit(const Tile& t, uint32_t lane, const LightSample& ls) {
+    const Material& mat = *t.h[lane].m;
+    t.local[lane] += PixelTracer::lit(ls, mat, Vec3<T>(mat.diffuse), Vec3<T>(mat.specular),
+                                      t.h[lane].n, -t.camera[lane].dir);
+  }
+
+  // An area light: its samples drawn eight (pixel, sample) pairs at a time, lane by lane and
+  // sample by sample (area_light_samples8.h), the pairs' shadow rays one packet of the pairs
+  // whose sample gives something.
+  static void area_light(const Tile& t, const Light& light, uint32_t li) {
+    const uint32_t n_side = light.samples;
+    // light_sample's radiance of an area light's sample, the same for each.
+    const Vec3<T> radiance =
+        Vec3<T>(light.color) * T(light.intensity) * (T(1) / T(n_side * n_side));
+    AreaSampleInputs in{};
+    uint32_t pair_lane[kPacketWidth];
+    uint32_t pairs = 0;
+    const auto trace_pairs = [&] {
+      AreaSampleOutputs out;
+      const uint32_t valid =
+          area_light_samples8(light, li, n_side, t.seed, t.s, 1, in, (1u << pairs) - 1, &out);
+      *t.rays += uint64_t(__builtin_popcount(valid));
+      if (valid != 0) {
+        RayPacket8 pk;
+        for (uint32_t a = 0; a < 3; ++a)
+          for (uint32_t i = 0; i < kPacketWidth; ++i) pk.dir[a][i] = out.to_light[a][i];
+        for (uint32_t i = 0; i < kPacketWidth; ++i) pk.t_max[i] = out.dist[i];
+        for (uint32_t i = 0; i < pairs; ++i) {
+          const SurfaceHit& hp = t.h[pair_lane[i]];
+          pk.origin[0][i] = hp.above.x;
+          pk.origin[1][i] = hp.above.y;
+          pk.origin[2][i] = hp.above.z;
+          pk.origin_prim[i] = t.hit[pair_lane[i]].prim;
+          pk.origin_inside[i] = hp.is_sphere && !hp.front ? 1u : 0u;
         }
-        *rays += count;
-        uint64_t visible[kPacketWidth] = {};  // bit i of word w: pending[w * 8 + i] is lit
-        for (uint32_t begin = 0; begin < count; begin += kPacketWidth) {
-          const uint32_t end = begin + kPacketWidth < count ? begin + kPacketWidth : count;
-          RayPacket8 pk;
-          for (uint32_t i = begin; i < end; ++i) {
-            const SurfaceHit& hp = h[pending[i].lane];
-            pk.set(i - begin,
-                   PixelTracer::spawn(hp.above, pending[i].sample.to_light,
-                                      hit[pending[i].lane].prim, hp.is_sphere && !hp.front),
-                   pending[i].sample.dist);
-          }
-          const uint32_t packet = (1u << (end - begin)) - 1;
-          visible[begin / kPacketWidth] =
-              packet & ~Accel::template occluded_packet<P>(scene, pk, packet);
-        }
-        for (uint32_t i = 0; i < count; ++i) {
-          if (!((visible[i / kPacketWidth] >> (i % kPacketWidth)) & 1u)) continue;
-          const uint32_t lane = pending[i].lane;
-          const Material& mat = *h[lane].m;
-          local[lane] += PixelTracer::lit(pending[i].sample, mat, Vec3<T>(mat.diffuse),
-                                          Vec3<T>(mat.specular), h[lane].n, -camera[lane].dir);
+        const uint32_t lit = valid & ~Accel::template occluded_packet<P>(t.scene, pk, valid);
+        for (uint32_t m = lit; m != 0; m &= m - 1) {
+          const uint32_t i = uint32_t(__builtin_ctz(m));
+          add_lit(t, pair_lane[i],
+                  {{out.to_light[0][i], out.to_light[1][i], out.to_light[2][i]},
+                   out.dist[i],
+                   radiance,
+                   out.n_dot_l[i],
+                   li});
         }
       }
+      pairs = 0;
+    };
+    for (uint32_t m = t.hits; m != 0; m &= m - 1) {
+      const uint32_t lane = uint32_t(__builtin_ctz(m));
+      const SurfaceHit& hp = t.h[lane];
+      const uint32_t pixel = key_of(t.width, t.x0, t.y0, lane, t.s, t.seed).pixel;
+      for (uint32_t j = 0; j < n_side * n_side; ++j) {
+        in.pixel[pairs] = pixel;
+        in.sx[pairs] = j % n_side;
+        in.sy[pairs] = j / n_side;
+        in.p[0][pairs] = hp.sp.p.x;
+        in.p[1][pairs] = hp.sp.p.y;
+        in.p[2][pairs] = hp.sp.p.z;
+        in.n[0][pairs] = hp.n.x;
+        in.n[1][pairs] = hp.n.y;
+        in.n[2][pairs] = hp.n.z;
+        in.offset[pairs] = hp.offset;
+        pair_lane[pairs++] = lane;
+        if (pairs == kPacketWidth) trace_pairs();
+      }
+    }
+    if (pairs > 0) trace_pairs();
+  }
+
+  // A point, spot or directional light: one sample a lane (light_sample), the lanes' shadow rays
+  // one packet.
+  static void other_light(const Tile& t, const Light& light, uint32_t li) {
+    LightSample ls[kPacketWidth];
+    RayPacket8 pk;
+    uint32_t valid = 0;
+    for (uint32_t m = t.hits; m != 0; m &= m - 1) {
+      const uint32_t lane = uint32_t(__builtin_ctz(m));
+      const SurfaceHit& hp = t.h[lane];
+      const PixelTracer tracer(t.scene, key_of(t.width, t.x0, t.y0, lane, t.s, t.seed),
+                               t.max_depth);
+      if (!tracer.light_sample(light, li, 0, 0, 1, hp.sp.p, hp.offset, hp.n, 1, &ls[lane]))
+        continue;
+      pk.set(lane,
+             PixelTracer::spawn(hp.above, ls[lane].to_light, t.hit[lane].prim,
+                                hp.is_sphere && !hp.front),
+             ls[lane].dist);
+      valid |= 1u << lane;
+    }
+    *t.rays += uint64_t(__builtin_popcount(valid));
+    if (valid == 0) return;
+    const uint32_t lit = valid & ~Accel::template occluded_packet<P>(t.scene, pk, valid);
+    for (uint32_t m = lit; m != 0; m &= m - 1) {
+      const uint32_t lane = uint32_t(__builtin_ctz(m));
+      add_lit(t, lane, ls[lane]);
     }
   }
 };
