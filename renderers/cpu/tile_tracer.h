@@ -16,9 +16,9 @@
 #include <cstdint>
 #include <type_traits>
 
-#include "renderers/core/camera.h"
 #include "renderers/core/tracer.h"
 #include "renderers/cpu/area_light_samples8.h"
+#include "renderers/cpu/camera_rays8.h"
 #include "renderers/cpu/ray_packet.h"
 
 namespace raylab {
@@ -82,14 +82,15 @@ struct TileTracer {
   static void sample(const SceneView& scene, uint32_t width, uint32_t height, uint32_t x0,
                      uint32_t y0, uint32_t lanes, uint32_t s, uint32_t spp, uint32_t max_depth,
                      uint64_t seed, Vec3<T>* c, uint64_t* rays) {
-    Ray<T> camera[kPacketWidth];
+    // camera_ray's rays, eight at once (camera_rays8.h).
     RayPacket8 pk;
-    for (uint32_t m = lanes; m != 0; m &= m - 1) {
-      const uint32_t lane = uint32_t(__builtin_ctz(m));
-      camera[lane] =
-          camera_ray<P>(scene.camera, width, height, x0 + lane % kTileWidth, y0 + lane / kTileWidth,
-                        spp, key_of(width, x0, y0, lane, s, seed));
-      pk.set(lane, camera[lane], T(3.0e38f));
+    camera_rays8(scene.camera, width, height, x0, y0, spp, s, seed, pk.origin, pk.dir);
+    Ray<T> camera[kPacketWidth];
+    for (uint32_t lane = 0; lane < kPacketWidth; ++lane) {
+      pk.t_max[lane] = T(3.0e38f);
+      pk.origin_prim[lane] = kNoPrimitive;
+      pk.origin_inside[lane] = 0;
+      camera[lane] = pk.ray(lane);
     }
     Hit<T> hit[kPacketWidth];
     Accel::template closest_packet<P>(scene, pk, lanes, hit);

@@ -19,6 +19,7 @@
 #include "renderers/cpu/area_light_samples8.h"
 #include "renderers/cpu/bvh4_build.h"
 #include "renderers/cpu/bvh8_packet.h"
+#include "renderers/cpu/camera_rays8.h"
 #include "renderers/scene/generator.h"
 #include "tests/support/bvh_checks.h"
 
@@ -585,6 +586,38 @@ TEST(AreaLightSamples8, LanesAreLightSample) {
   }
   EXPECT_GT(valid, 20000u);
   EXPECT_GT(invalid, 20000u);
+}
+
+// camera_rays8 is camera_ray, lane by lane: with one sample a pixel (the centre) and with more
+// (jittered), at the image's corners and far from them.
+TEST(CameraRays8, LanesAreCameraRay) {
+  REQUIRE_AVX2();
+  Scene scene = generate_paper_scene(10, 1);
+  const SceneView view = scene.view();
+  std::mt19937 rng(19);
+  std::uniform_int_distribution<uint32_t> word;
+  for (int trial = 0; trial < 5000; ++trial) {
+    const uint32_t width = 1 + word(rng) % 4000, height = 1 + word(rng) % 3000;
+    const uint32_t x0 = (word(rng) % width) & ~3u, y0 = (word(rng) % height) & ~1u;
+    const uint32_t spp = trial % 3 == 0 ? 1 : 1 + word(rng) % 64, sample = word(rng) % spp;
+    const uint64_t seed = (uint64_t(word(rng)) << 32) | word(rng);
+    float origin[3][8], dir[3][8];
+    camera_rays8(view.camera, width, height, x0, y0, spp, sample, seed, origin, dir);
+    for (uint32_t lane = 0; lane < 8; ++lane) {
+      const uint32_t x = x0 + lane % 4, y = y0 + lane / 4;
+      const Ray<float> want =
+          camera_ray<Fp32>(view.camera, width, height, x, y, spp, {seed, y * width + x, sample});
+      ASSERT_EQ(bits_of(dir[0][lane]), bits_of(want.dir.x))
+          << "trial " << trial << " lane " << lane;
+      ASSERT_EQ(bits_of(dir[1][lane]), bits_of(want.dir.y))
+          << "trial " << trial << " lane " << lane;
+      ASSERT_EQ(bits_of(dir[2][lane]), bits_of(want.dir.z))
+          << "trial " << trial << " lane " << lane;
+      ASSERT_EQ(origin[0][lane], want.origin.x);
+      ASSERT_EQ(origin[1][lane], want.origin.y);
+      ASSERT_EQ(origin[2][lane], want.origin.z);
+    }
+  }
 }
 
 }  // namespace
