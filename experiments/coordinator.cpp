@@ -206,8 +206,10 @@ class Coordinator {
       return false;
     };
     if (!m.is_object() || m.size() != 1) return bad("an unreadable reply");
-    const std::string kind = m.begin().key();
-    const json& value = m.begin().value();
+    const auto entry = m.begin();  // a named iterator: GCC 13 took a reference through a
+                                   // temporary one for a dangling one (-Wdangling-reference)
+    const std::string kind = entry.key();
+    const json& value = entry.value();
     if (kind == "ready") {
       s.ready = true;
       s.ready_info = value;

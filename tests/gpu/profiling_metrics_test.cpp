@@ -9,6 +9,7 @@
 #include <filesystem>
 #include <memory>
 #include <string>
+#include <string_view>
 
 #include "profiling/activity_trace.h"
 #include "profiling/calibration.h"
@@ -82,7 +83,10 @@ Profiled profile_variant(const std::string& name, const std::vector<std::string>
   return p;
 }
 
-const Profiled& profiled_all(const std::string& name) {
+// By value (a string_view): a reference parameter bound to a temporary made GCC 13 warn that
+// the returned reference (into the cache) might dangle (-Wdangling-reference, a false positive).
+const Profiled& profiled_all(std::string_view name_view) {
+  const std::string name(name_view);
   static std::map<std::string, Profiled> cache;
   auto it = cache.find(name);
   if (it == cache.end()) it = cache.emplace(name, profile_variant(name, {"all"})).first;

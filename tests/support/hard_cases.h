@@ -11,6 +11,7 @@
 #include <mutex>
 #include <ostream>
 #include <string>
+#include <string_view>
 
 #include "renderers/scene/scene_json.h"
 #include "tests/support/analytic_oracle.h"
@@ -62,9 +63,12 @@ inline Scene hard_scene(const std::string& name) {
   return load_scene_file(scene_path("hard/" + name + ".json"));
 }
 
-// The oracle's image of a hard case, worked out once per scene and size.
-inline const OracleImage& hard_case_oracle(const std::string& name, uint32_t width,
+// The oracle's image of a hard case, worked out once per scene and size. The name is taken by
+// value (a string_view): a reference parameter bound to a temporary made GCC 13 warn that the
+// returned reference (into the cache) might dangle (-Wdangling-reference, a false positive).
+inline const OracleImage& hard_case_oracle(std::string_view name_view, uint32_t width,
                                            uint32_t height) {
+  const std::string name(name_view);
   static std::mutex mutex;
   static std::map<std::string, OracleImage> cache;
   const std::string key = name + "@" + std::to_string(width) + "x" + std::to_string(height);
