@@ -272,6 +272,25 @@ inline bool wide_occluded(const SceneView& scene, const typename WideRay::Node* 
 #pragma GCC push_options
 #pragma GCC target("avx2")
 
+// The end of BvhRay<float>::hits for eight slab intervals [*tn, tf] at once: each widened by
+// kBvhMargin of its larger bound (the slab products' rounding), then accepted where it is not
+// empty and meets [0, t_limit]. *tn becomes the widened entry t; bit i of the result is lane i's
+// acceptance. Shared by the single-ray node test (Bvh8Ray) and the packet's (bvh8_packet.h), so
+// both keep the scalar test's rule.
+inline uint32_t widened_slab_accepts(__m256* tn, __m256 tf, __m256 t_limit) {
+  const __m256 abs_mask = _mm256_castsi256_ps(_mm256_set1_epi32(0x7fffffff));
+  const __m256 m =
+      _mm256_mul_ps(_mm256_set1_ps(kBvhMargin),
+                    _mm256_max_ps(_mm256_and_ps(*tn, abs_mask), _mm256_and_ps(tf, abs_mask)));
+  *tn = _mm256_sub_ps(*tn, m);
+  tf = _mm256_add_ps(tf, m);
+  const __m256 reject =
+      _mm256_or_ps(_mm256_or_ps(_mm256_cmp_ps(*tn, tf, _CMP_GT_OQ),
+                                _mm256_cmp_ps(tf, _mm256_setzero_ps(), _CMP_LT_OQ)),
+                   _mm256_cmp_ps(*tn, t_limit, _CMP_GT_OQ));
+  return ~uint32_t(_mm256_movemask_ps(reject)) & 0xffu;
+}
+
 // Bvh4Ray's test with eight lanes: the same operations, lane by lane (VMAXPS/VMINPS are
 // MAXPS/MINPS's a > b ? a : b and a < b ? a : b; the ordered quiet comparisons are CMPPS's).
 struct Bvh8Ray {
@@ -307,18 +326,10 @@ struct Bvh8Ray {
     const __m256 tn_y = slab(near_plane[1], 1), tf_y = slab(far_plane[1], 1);
     const __m256 tn_z = slab(near_plane[2], 2), tf_z = slab(far_plane[2], 2);
     __m256 tn = _mm256_max_ps(tn_z, _mm256_max_ps(tn_y, tn_x));
-    __m256 tf = _mm256_min_ps(tf_z, _mm256_min_ps(tf_y, tf_x));
-    const __m256 abs_mask = _mm256_castsi256_ps(_mm256_set1_epi32(0x7fffffff));
-    const __m256 atn = _mm256_and_ps(tn, abs_mask), atf = _mm256_and_ps(tf, abs_mask);
-    const __m256 m = _mm256_mul_ps(_mm256_set1_ps(kBvhMargin), _mm256_max_ps(atf, atn));
-    tn = _mm256_sub_ps(tn, m);
-    tf = _mm256_add_ps(tf, m);
-    const __m256 reject =
-        _mm256_or_ps(_mm256_or_ps(_mm256_cmp_ps(tn, tf, _CMP_GT_OQ),
-                                  _mm256_cmp_ps(tf, _mm256_setzero_ps(), _CMP_LT_OQ)),
-                     _mm256_cmp_ps(tn, t_limit, _CMP_GT_OQ));
+    const __m256 tf = _mm256_min_ps(tf_z, _mm256_min_ps(tf_y, tf_x));
+    const uint32_t accepted = widened_slab_accepts(&tn, tf, t_limit);
     _mm256_store_ps(entries, tn);
-    return ~uint32_t(_mm256_movemask_ps(reject)) & n.mask;
+    return accepted & n.mask;
   }
 };
 

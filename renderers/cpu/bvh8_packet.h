@@ -92,18 +92,9 @@ inline uint32_t packet_box_hits(const Bvh8Node& n, uint32_t k, const RayPacket8&
   slab(2, &near, &far);
   tn = _mm256_max_ps(near, tn);
   tf = _mm256_min_ps(far, tf);
-  const __m256 abs_mask = _mm256_castsi256_ps(_mm256_set1_epi32(0x7fffffff));
-  const __m256 m =
-      _mm256_mul_ps(_mm256_set1_ps(kBvhMargin),
-                    _mm256_max_ps(_mm256_and_ps(tn, abs_mask), _mm256_and_ps(tf, abs_mask)));
-  tn = _mm256_sub_ps(tn, m);
-  tf = _mm256_add_ps(tf, m);
-  const __m256 reject =
-      _mm256_or_ps(_mm256_or_ps(_mm256_cmp_ps(tn, tf, _CMP_GT_OQ),
-                                _mm256_cmp_ps(tf, _mm256_setzero_ps(), _CMP_LT_OQ)),
-                   _mm256_cmp_ps(tn, t_limit, _CMP_GT_OQ));
+  const uint32_t accepted = widened_slab_accepts(&tn, tf, t_limit);
   *entry = tn;
-  return ~uint32_t(_mm256_movemask_ps(reject)) & kAllPacketLanes;
+  return accepted & kAllPacketLanes;
 }
 
 // The lanes of `lanes` a leaf child k of n, accepted by the beam, is tested for. With triangles,

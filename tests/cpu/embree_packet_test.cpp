@@ -28,30 +28,12 @@ using testing::render_with;
 using testing::scene_path;
 using testing::small_settings;
 
-// Within images_agree's tolerance of the reference (or, where the fp32 tracer itself is not,
-// as close as cpu-embree is), and the pixels where it is not cpu-embree's bit for bit, logged.
+// Against the fp64 reference as every fp32 variant is (testing::expect_matches_reference), or,
+// where the fp32 tracer itself is not that close, as close as cpu-embree is.
 void expect_matches_reference(const std::string& label, const Scene& scene, const RenderSettings& s,
                               bool as_close_as_cpu_embree = false) {
-  const Image reference = render_with("reference", scene, s);
-  const Image packet = render_with("cpu-embree-packet", scene, s);
-  const Image single = render_with("cpu-embree", scene, s);
-  ASSERT_EQ(packet.pixels.size(), reference.pixels.size());
-  EXPECT_EQ(count_non_finite(packet), 0u) << label;
-  const ImageError e = compare_images(packet, reference);
-  const ImageError es = compare_images(single, reference);
-  std::printf(
-      "[cpu-embree-packet] %s: against reference mean abs %.3g, %.3f%% of pixels off by > 1/255 "
-      "(cpu-embree %.3g, %.3f%%); %llu of %zu pixels not bit-identical to cpu-embree\n",
-      label.c_str(), e.mean_abs, e.differing_fraction * 100, es.mean_abs,
-      es.differing_fraction * 100, (unsigned long long)bit_differences(packet, single),
-      packet.pixels.size());
-  if (!as_close_as_cpu_embree) {
-    EXPECT_TRUE(images_agree(packet, reference)) << label;
-    return;
-  }
-  const testing::Tolerance tol;
-  EXPECT_LE(e.mean_abs, es.mean_abs * 1.25 + tol.mean_abs) << label;
-  EXPECT_LE(e.differing_fraction, es.differing_fraction * 1.25 + tol.differing_fraction) << label;
+  testing::expect_matches_reference("cpu-embree-packet", "cpu-embree", label, scene, s,
+                                    as_close_as_cpu_embree);
 }
 
 TEST(CpuEmbreePacket, IsRegisteredAndDescribed) {

@@ -35,33 +35,11 @@ using testing::render_with;
 using testing::scene_path;
 using testing::small_settings;
 
-// cpu-embree against the fp64 reference, within the tolerance every fp32 variant meets
-// (images_agree's default, as cpu-bvh's tests use); the error, cpu-bvh's (the same tracer over
-// brute-force-exact hits), and the pixels where the two are not bit-identical in the log.
-// `as_close_as_cpu_bvh`: for a scene where the fp32 tracer itself is farther from the reference
-// than that tolerance, cpu-embree must be as close as cpu-bvh is, with the tolerance on top.
+// Against the fp64 reference as every fp32 variant is (testing::expect_matches_reference), or,
+// where the fp32 tracer itself is not that close, as close as cpu-bvh is.
 void expect_matches_reference(const std::string& label, const Scene& scene, const RenderSettings& s,
                               bool as_close_as_cpu_bvh = false) {
-  const Image reference = render_with("reference", scene, s);
-  const Image embree = render_with("cpu-embree", scene, s);
-  const Image bvh = render_with("cpu-bvh", scene, s);
-  ASSERT_EQ(embree.pixels.size(), reference.pixels.size());
-  EXPECT_EQ(count_non_finite(embree), 0u) << label;
-  const ImageError e = compare_images(embree, reference);
-  const ImageError eb = compare_images(bvh, reference);
-  std::printf(
-      "[cpu-embree] %s: against reference mean abs %.3g, %.3f%% of pixels off by > 1/255 "
-      "(cpu-bvh %.3g, %.3f%%); %llu of %zu pixels not bit-identical to cpu-bvh\n",
-      label.c_str(), e.mean_abs, e.differing_fraction * 100, eb.mean_abs,
-      eb.differing_fraction * 100, (unsigned long long)bit_differences(embree, bvh),
-      embree.pixels.size());
-  if (!as_close_as_cpu_bvh) {
-    EXPECT_TRUE(images_agree(embree, reference)) << label;
-    return;
-  }
-  const testing::Tolerance tol;
-  EXPECT_LE(e.mean_abs, eb.mean_abs * 1.25 + tol.mean_abs) << label;
-  EXPECT_LE(e.differing_fraction, eb.differing_fraction * 1.25 + tol.differing_fraction) << label;
+  testing::expect_matches_reference("cpu-embree", "cpu-bvh", label, scene, s, as_close_as_cpu_bvh);
 }
 
 TEST(CpuEmbree, IsRegistered) {

@@ -1,7 +1,10 @@
 // Rendering helpers for tests: one call from a variant name and a scene to an image.
 #pragma once
 
+#include <gtest/gtest.h>
+
 #include <cmath>
+#include <cstdio>
 #include <string>
 
 #include "renderers/core/image_compare.h"
@@ -73,6 +76,36 @@ inline ::testing::AssertionResult images_agree(const Image& test, const Image& r
          << "mean abs " << e.mean_abs << " (limit " << tol.mean_abs << "), differing pixels "
          << e.differing_fraction * 100 << "% (limit " << tol.differing_fraction * 100
          << "%), max abs " << e.max_abs << ", rmse " << e.rmse << ", NaN/Inf " << e.nan_or_inf;
+}
+
+// `variant` against the fp64 reference, within the tolerance every fp32 variant meets; the
+// error, `sibling`'s (the variant it is a form of), and the pixels where the two are not
+// bit-identical, in the log. `as_close_as_sibling`: for a scene where the fp32 tracer itself is
+// farther from the reference than that tolerance, `variant` must be as close as `sibling` is,
+// with the tolerance on top.
+inline void expect_matches_reference(const std::string& variant, const std::string& sibling,
+                                     const std::string& label, const Scene& scene,
+                                     const RenderSettings& s, bool as_close_as_sibling = false) {
+  const Image reference = render_with("reference", scene, s);
+  const Image image = render_with(variant, scene, s);
+  const Image other = render_with(sibling, scene, s);
+  ASSERT_EQ(image.pixels.size(), reference.pixels.size());
+  EXPECT_EQ(count_non_finite(image), 0u) << label;
+  const ImageError e = compare_images(image, reference);
+  const ImageError es = compare_images(other, reference);
+  std::printf(
+      "[%s] %s: against reference mean abs %.3g, %.3f%% of pixels off by > 1/255 "
+      "(%s %.3g, %.3f%%); %llu of %zu pixels not bit-identical to %s\n",
+      variant.c_str(), label.c_str(), e.mean_abs, e.differing_fraction * 100, sibling.c_str(),
+      es.mean_abs, es.differing_fraction * 100, (unsigned long long)bit_differences(image, other),
+      image.pixels.size(), sibling.c_str());
+  if (!as_close_as_sibling) {
+    EXPECT_TRUE(images_agree(image, reference)) << label;
+    return;
+  }
+  const Tolerance tol;
+  EXPECT_LE(e.mean_abs, es.mean_abs * 1.25 + tol.mean_abs) << label;
+  EXPECT_LE(e.differing_fraction, es.differing_fraction * 1.25 + tol.differing_fraction) << label;
 }
 
 }  // namespace raylab::testing
