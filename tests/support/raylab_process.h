@@ -11,6 +11,7 @@
 #include <unistd.h>
 
 #include <chrono>
+#include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <map>
@@ -27,7 +28,12 @@ namespace raylab::testing {
 
 class RaylabProcessTest : public ::testing::Test {
  protected:
-  inline static const std::string kRaylab = RAYLAB_BINARY_DIR "/raylab";
+  // RAYLAB_TEST_BINARY runs a raylab built elsewhere (a test binary carried to the device with
+  // its .prebuilt/raylab, whose build folder is not there).
+  inline static const std::string kRaylab = [] {
+    const char* env = std::getenv("RAYLAB_TEST_BINARY");
+    return env && *env ? std::string(env) : std::string(RAYLAB_BINARY_DIR "/raylab");
+  }();
 
   void SetUp() override {
     ASSERT_TRUE(std::filesystem::exists(kRaylab)) << kRaylab << " is not built";
