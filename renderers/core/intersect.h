@@ -123,6 +123,18 @@ struct RayTriangle {
   T max_x, max_y, max_z;  // the largest |x|, |y|, |z| of the three vertices in that frame
 };
 
+// The edge function of the edge from p to q in the ray's frame, p.x q.y - p.y q.x, with each
+// product rounded on its own (mul_rn): the edge from q to p gives the same two products in the
+// opposite order, and x - y = -(y - x) exactly, so its value is exactly the negation. Contracted
+// into an fma, one product is kept exact and the other rounded, and the order decides which: on
+// a ray exactly through the edge (the two products equal) both triangles' values are then the
+// same product's rounding error, of one sign, and the ray misses both where it is negative (the
+// light-on-surface floor's diagonals under nvcc's default contraction: tests/unit/core_test.cpp).
+template <typename T>
+RAYLAB_HD RAYLAB_INLINE T edge_function(T px, T py, T qx, T qy) {
+  return mul_rn(px, qy) - mul_rn(py, qx);
+}
+
 template <typename T>
 RAYLAB_HD RAYLAB_INLINE RayTriangle<T> ray_triangle(const Vec3f& a, const Vec3f& b, const Vec3f& c,
                                                     const Ray<T>& ray) {
@@ -145,10 +157,11 @@ RAYLAB_HD RAYLAB_INLINE RayTriangle<T> ray_triangle(const Vec3f& a, const Vec3f&
   const T Bx = pb[kx] - sx * pb[kz], By = pb[ky] - sy * pb[kz];
   const T Cx = pc[kx] - sx * pc[kz], Cy = pc[ky] - sy * pc[kz];
   // The same edge of two triangles gives the same products in the opposite order, so its edge
-  // function is exactly negated: a ray through it is inside one triangle or on the edge of both.
-  r.U = Cx * By - Cy * Bx;
-  r.V = Ax * Cy - Ay * Cx;
-  r.W = Bx * Ay - By * Ax;
+  // function is exactly negated (edge_function): a ray through it is inside one triangle or on
+  // the edge of both.
+  r.U = edge_function(Cx, Cy, Bx, By);
+  r.V = edge_function(Ax, Ay, Cx, Cy);
+  r.W = edge_function(Bx, By, Ax, Ay);
   r.det = r.U + r.V + r.W;
   const T Az = sz * pa[kz], Bz = sz * pb[kz], Cz = sz * pc[kz];
   r.t_scaled = r.U * Az + r.V * Bz + r.W * Cz;

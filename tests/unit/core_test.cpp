@@ -1,10 +1,14 @@
 // Unit tests of the shared core: random numbers, intersection, camera, shading, images.
 #include <gtest/gtest.h>
 
+#include <array>
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
+#include <random>
 #include <set>
+#include <utility>
+#include <vector>
 
 #include "renderers/core/image_compare.h"
 #include "renderers/core/image_io.h"
@@ -136,6 +140,126 @@ TEST(TriangleIntersection, SharedEdgeIsWatertight) {
     if (!hit) ++misses;
   }
   EXPECT_EQ(misses, 0);
+}
+
+// intersect_triangle's inside test on ray_triangle's edge functions computed as nvcc computes
+// them by default (--fmad=true): each product contracted with the subtraction that takes it,
+// the shear p.x - s.x p.z into fma(-s.x, p.z, p.x), and, unless `rounded_edges`, each edge
+// function a * b - c * d into fma(a, b, -(c * d)); with `rounded_edges`, edge_function's products
+// rounded on their own, as the device computes them now. Whether the ray meets the triangle's
+// plane inside it.
+template <typename T>
+bool inside_as_nvcc_computes(const Vec3f& a, const Vec3f& b, const Vec3f& c, const Ray<T>& ray,
+                             bool rounded_edges) {
+  const T ax = std::fabs(ray.dir.x), ay = std::fabs(ray.dir.y), az = std::fabs(ray.dir.z);
+  const int kz = ax > ay ? (ax > az ? 0 : 2) : (ay > az ? 1 : 2);
+  int kx = kz == 2 ? 0 : kz + 1, ky = kx == 2 ? 0 : kx + 1;
+  if (ray.dir[kz] < T(0)) std::swap(kx, ky);
+  const T sz = T(1) / ray.dir[kz], sx = ray.dir[kx] * sz, sy = ray.dir[ky] * sz;
+  const auto shear = [&](const Vec3f& v) {
+    const Vec3<T> p = Vec3<T>(v) - ray.origin;
+    return std::pair<T, T>(std::fma(-sx, p[kz], p[kx]), std::fma(-sy, p[kz], p[ky]));
+  };
+  const auto [Ax, Ay] = shear(a);
+  const auto [Bx, By] = shear(b);
+  const auto [Cx, Cy] = shear(c);
+  const auto edge = [&](T px, T py, T qx, T qy) {
+    return rounded_edges ? edge_function(px, py, qx, qy) : std::fma(px, qy, -(py * qx));
+  };
+  const T U = edge(Cx, Cy, Bx, By), V = edge(Ax, Ay, Cx, Cy), W = edge(Bx, By, Ax, Ay);
+  return !((U < T(0) || V < T(0) || W < T(0)) && (U > T(0) || V > T(0) || W > T(0)));
+}
+
+// The floor and camera of scenes/hard/light-on-surface.json: a 4 x 4 grid of cells of side 4
+// at y = 0, each cut along its diagonal, seen straight down from 6 above at 90 degrees. At
+// 160 x 90 (the spawning cases' size) and 161 x 91 (the scene's own) many pixel centres look
+// exactly along the diagonals, where a shared edge's two products are equal in the ray's frame.
+// Every ray that lands on the floor hits one of its triangles, as the host computes them and as
+// the device now does; with the edge functions contracted into fmas, rays through the diagonals
+// miss both triangles where the product's rounding error is negative: the black pixels every
+// CUDA variant drew on that floor before edge_function. (lost_x, lost_y) is the first such pixel
+// the GPU tests reported at that size and precision (tests/gpu/cuda_variants_test.cpp, at
+// 73a4e0a), and this emulation of nvcc's arithmetic loses it too.
+template <typename P>
+void check_light_on_surface_floor(uint32_t width, uint32_t height, uint32_t lost_x,
+                                  uint32_t lost_y) {
+  using T = typename P::Real;
+  Scene scene;
+  scene.camera.position = {0, 6, 0};
+  scene.camera.forward = {0, -1, 0};
+  scene.camera.up = {0, 0, 1};
+  scene.camera.right = {1, 0, 0};
+  scene.camera.vfov_degrees = 90;
+  for (int j = 0; j < 5; ++j)
+    for (int i = 0; i < 5; ++i) scene.add_vertex({-8.0f + 4 * i, 0, -8.0f + 4 * j});
+  std::vector<std::array<uint32_t, 3>> triangles;
+  for (uint32_t j = 0; j < 4; ++j)
+    for (uint32_t i = 0; i < 4; ++i) {
+      const uint32_t a = 5 * j + i;  // the scene's faces: (a, a + 1, a + 6) and (a, a + 6, a + 5)
+      triangles.push_back({a, a + 1, a + 6});
+      triangles.push_back({a, a + 6, a + 5});
+    }
+  const SceneView view = scene.view();
+  uint32_t on_floor = 0, misses = 0, device_misses = 0, contracted_misses = 0;
+  bool lost_on_floor = false, lost = false;
+  for (uint32_t y = 0; y < height; ++y)
+    for (uint32_t x = 0; x < width; ++x) {
+      const Ray<T> ray = camera_ray<P>(view.camera, width, height, x, y, 1, RngKey{0, 0, 0});
+      // Where it meets y = 0, kept well inside the floor's edges.
+      const double s = -6.0 / double(ray.dir.y);
+      if (std::fabs(s * double(ray.dir.x)) > 7.9 || std::fabs(s * double(ray.dir.z)) > 7.9)
+        continue;
+      ++on_floor;
+      bool hit = false, device_hit = false, contracted_hit = false;
+      for (const auto& t : triangles) {
+        const Vec3f &a = scene.vertices[t[0]], &b = scene.vertices[t[1]], &c = scene.vertices[t[2]];
+        T t_hit;
+        hit = hit || intersect_triangle<P>(a, b, c, ray, T(3.0e38f), &t_hit);
+        device_hit = device_hit || inside_as_nvcc_computes(a, b, c, ray, true);
+        contracted_hit = contracted_hit || inside_as_nvcc_computes(a, b, c, ray, false);
+      }
+      misses += !hit;
+      device_misses += !device_hit;
+      contracted_misses += !contracted_hit;
+      if (x == lost_x && y == lost_y) {
+        lost_on_floor = true;
+        lost = !contracted_hit;
+      }
+    }
+  EXPECT_GT(on_floor, width * height / 2);
+  EXPECT_EQ(misses, 0u) << P::name << " " << width << " x " << height;
+  EXPECT_EQ(device_misses, 0u) << P::name << " " << width << " x " << height;
+  // The failure mode itself, so that this test keeps looking at rays exactly through the edges.
+  EXPECT_TRUE(lost_on_floor && lost) << P::name << " " << width << " x " << height << ": pixel ("
+                                     << lost_x << ", " << lost_y << ") not lost to contraction";
+  std::printf("[ edges    ] %s %u x %u: %u rays on the floor, %u lost with contracted edges\n",
+              P::name, width, height, on_floor, contracted_misses);
+}
+
+TEST(TriangleIntersection, FloorDiagonalsAreWatertightAsNvccComputesThem) {
+  check_light_on_surface_floor<Fp32>(160, 90, 64, 0);
+  check_light_on_surface_floor<Fp64>(160, 90, 34, 0);
+  check_light_on_surface_floor<Fp32>(161, 91, 32, 2);
+  check_light_on_surface_floor<Fp64>(161, 91, 21, 13);
+}
+
+// edge_function's value for the edge the other way round is exactly its negation (up to the sign
+// of a zero, which the inside test does not read), on coordinates of every magnitude. A host
+// build that contracted a * b - c * d (-mfma, or -march=native, with GCC's default
+// -ffp-contract=fast) would fail this, and the test above.
+TEST(TriangleIntersection, EdgeFunctionIsExactlyAntisymmetric) {
+  std::mt19937 rng(3);
+  std::uniform_real_distribution<float> unit(-1.0f, 1.0f);
+  std::uniform_int_distribution<int> exponent(-30, 30);
+  const auto draw = [&] { return std::ldexp(unit(rng), exponent(rng)); };
+  for (int i = 0; i < 100000; ++i) {
+    const float px = draw(), py = draw(), qx = draw(), qy = draw();
+    const float e = edge_function(px, py, qx, qy);
+    ASSERT_EQ(-e, edge_function(qx, qy, px, py)) << "draw " << i;
+    const double d = edge_function(double(px), double(py), double(qx) / 3, double(qy) / 7);
+    ASSERT_EQ(-d, edge_function(double(qx) / 3, double(qy) / 7, double(px), double(py)))
+        << "draw " << i;
+  }
 }
 
 // ---- camera and shading ----
