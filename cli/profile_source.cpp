@@ -1,11 +1,14 @@
 #include "cli/profile_source.h"
 
+#include <unistd.h>
+
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
 #include <memory>
 #include <stdexcept>
 
+#include "cli/child_process.h"
 #include "cli/command.h"
 #include "experiments/environment.h"
 #include "profiling/advisor.h"
@@ -184,6 +187,46 @@ std::string sibling(const std::string& json_file, const std::string& suffix) {
   return (p.parent_path() / (p.stem().string() + suffix)).string();
 }
 
+// The other variant's profile, taken by a raylab process of its own: in one process CUPTI's
+// SASS metrics API refused a second configuration (cuptiSassMetricsSetConfig:
+// CUPTI_ERROR_OUT_OF_MEMORY on an H100, 73a4e0a), and a fresh process starts every pass as
+// the first variant's did. Its table is printed by it; its profile is read back from
+// `json_file`. Exit 1 (its check failed) still leaves the profile; anything else is an error.
+nlohmann::json profile_in_own_process(const std::string& variant, const SourceProfileOptions& o,
+                                      const std::string& json_file) {
+  std::error_code ec;
+  const std::filesystem::path self = std::filesystem::read_symlink("/proc/self/exe", ec);
+  if (ec) throw std::runtime_error("cannot find raylab's own binary: " + ec.message());
+  std::vector<std::string> words = {self.string(),
+                                    "profile",
+                                    "--source",
+                                    "--scene",
+                                    o.scene_file,
+                                    "--variant",
+                                    variant,
+                                    "--spp",
+                                    std::to_string(o.settings.spp),
+                                    "--depth",
+                                    std::to_string(o.settings.max_depth),
+                                    "--seed",
+                                    std::to_string(o.settings.seed),
+                                    "--top",
+                                    std::to_string(o.top),
+                                    "--json",
+                                    json_file};
+  if (o.settings.width) words.insert(words.end(), {"--width", std::to_string(o.settings.width)});
+  if (o.settings.height) words.insert(words.end(), {"--height", std::to_string(o.settings.height)});
+  if (o.sampling_period_log2)
+    words.insert(words.end(), {"--sampling-period", std::to_string(o.sampling_period_log2)});
+  if (!o.sampling) words.push_back("--no-sampling");
+  std::filesystem::remove(json_file, ec);
+  const int code = run_child(std::move(words)).status();
+  if ((code != 0 && code != 1) || !std::filesystem::exists(json_file))
+    throw std::runtime_error("the source profile of --against " + variant + " failed (exit " +
+                             std::to_string(code) + ", output above)");
+  return read_json_file(json_file);
+}
+
 }  // namespace
 
 // --source --calibration: the kernel of known divergence, profiled and checked.
@@ -278,19 +321,21 @@ void run_source_profile(const SourceProfileOptions& o) {
 
   bool check_failed = a["check"]["status"] == "failed";
   if (other) {
-    nlohmann::json b = profile_variant(*other, scene, o, gpus);
-    record_size(b);
-    const std::string b_file =
-        o.json_file.empty() ? "" : sibling(o.json_file, "." + other->name + ".json");
-    if (!b_file.empty()) write_json_file(b_file, b);
     std::printf("\n");
-    print_profile(b, "", o.top);
+    const bool keep_b = !o.json_file.empty();
+    const std::string b_file =
+        keep_b ? sibling(o.json_file, "." + other->name + ".json")
+               : (std::filesystem::temp_directory_path() /
+                  ("raylab-source-" + std::to_string(getpid()) + "-" + other->name + ".json"))
+                     .string();
+    nlohmann::json b = profile_in_own_process(other->name, o, b_file);
+    if (!keep_b) std::filesystem::remove(b_file);
     check_usable(b, "");
     check_failed = check_failed || b["check"]["status"] == "failed";
     const KernelSourceProfile ka = kernel_of(a, o.kernel, info.name);
     const KernelSourceProfile kb = kernel_of(b, "", other->name);
     nlohmann::json diff = diff_source_kernels(ka, {info.name, ka.name, o.json_file}, kb,
-                                              {other->name, kb.name, b_file});
+                                              {other->name, kb.name, keep_b ? b_file : ""});
     std::printf(
         "\n%s (%s) against %s (%s): lines by the difference in instructions, divergence "
         "and samples\n",

@@ -1,7 +1,5 @@
 #include "cli/report_script.h"
 
-#include <spawn.h>
-#include <sys/wait.h>
 #include <unistd.h>
 
 #include <cerrno>
@@ -11,9 +9,8 @@
 #include <iostream>
 #include <stdexcept>
 
+#include "cli/child_process.h"
 #include "experiments/environment.h"
-
-extern char** environ;
 
 namespace raylab::cli {
 namespace {
@@ -36,29 +33,23 @@ int run_python_script(const std::string& script, const std::vector<std::string>&
   const std::string source = source_dir();
   const std::string path = source + "/" + script;
   const std::string python = python_for(source);
-  const char* py = python.c_str();
   if (access(path.c_str(), R_OK) != 0)
     throw std::runtime_error(path + ": " + std::strerror(errno) +
                              " (set RAYLAB_SOURCE_DIR to the raylab source tree)");
-  std::vector<std::string> words = {py, path};
-  words.insert(words.end(), args.begin(), args.end());
-  std::vector<char*> argv;
-  for (std::string& w : words) argv.push_back(w.data());
-  argv.push_back(nullptr);
-  std::cout.flush();
-  std::fflush(stdout);
-  pid_t pid = 0;
-  if (int rc = posix_spawn(&pid, py, nullptr, nullptr, argv.data(), environ); rc != 0)
-    throw std::runtime_error(std::string("cannot run ") + py + ": " + std::strerror(rc) +
+  ChildExit e;
+  try {
+    std::vector<std::string> words = {python, path};
+    words.insert(words.end(), args.begin(), args.end());
+    e = run_child(std::move(words));
+  } catch (const std::runtime_error& err) {
+    throw std::runtime_error(std::string(err.what()) +
                              " (install python3, python3-matplotlib and python3-numpy)");
-  int status = 0;
-  while (waitpid(pid, &status, 0) < 0)
-    if (errno != EINTR) throw std::runtime_error(std::string("waitpid: ") + std::strerror(errno));
-  if (WIFEXITED(status)) return WEXITSTATUS(status);
-  if (WIFSIGNALED(status))
-    std::fprintf(stderr, "raylab: error: %s stopped by signal %d\n", script.c_str(),
-                 WTERMSIG(status));
-  return 1;
+  }
+  if (e.signal) {
+    std::fprintf(stderr, "raylab: error: %s stopped by signal %d\n", script.c_str(), e.signal);
+    return 1;
+  }
+  return e.code;
 }
 
 int run_report_script(const std::string& script, const std::vector<std::string>& args) {
