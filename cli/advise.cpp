@@ -7,12 +7,15 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <iterator>
 #include <memory>
+#include <sstream>
 #include <stdexcept>
 
 #include "cli/command.h"
 #include "cli/profile_source.h"
 #include "profiling/advisor.h"
+#include "profiling/sass_listing.h"
 #include "profiling/source_profile.h"
 
 namespace raylab::cli {
@@ -24,6 +27,8 @@ struct AdviseOptions {
   std::string json_file;
   std::string fixed_by;
   std::string times_file;
+  std::string sass_file;       // a cuobjdump -sass listing, or a binary/cubin to list
+  std::string annotated_file;  // the profile with the listing's counters, written back
   size_t top = 10;
 };
 
@@ -80,6 +85,40 @@ std::optional<double> kernel_ms(const nlohmann::json& results, const std::string
   return std::nullopt;
 }
 
+// The listing of --sass: a text file as cuobjdump -sass prints it, or what cuobjdump prints of
+// a binary, object or cubin.
+SassListing read_listing(const std::string& file) {
+  std::ifstream in(file, std::ios::binary);
+  if (!in) throw UsageError("--sass: cannot read " + file);
+  std::string head(4096, '\0');
+  in.read(head.data(), head.size());
+  head.resize(static_cast<size_t>(in.gcount()));
+  const bool text = head.find("Function :") != std::string::npos ||
+                    head.find("code for sm_") != std::string::npos;
+  std::string listing;
+  if (text) {
+    in.clear();
+    in.seekg(0);
+    listing.assign(std::istreambuf_iterator<char>(in), {});
+  } else if (std::string e = run_cuobjdump_sass(file, listing); !e.empty()) {
+    throw std::runtime_error("--sass: " + e);
+  }
+  std::istringstream stream(listing);
+  SassListing out = parse_cuobjdump_sass(stream);
+  if (out.empty()) throw UsageError("--sass: " + file + " lists no function's SASS");
+  return out;
+}
+
+// Adds the listing's fp64 and conversion counters to a profile's kernels, and says so.
+void annotate(nlohmann::json& doc, const SassListing& listing, const std::string& source,
+              const std::string& file) {
+  const ListingAnnotation a = annotate_with_listing(doc["kernels"], listing);
+  doc["sass_listing"] = listing_part(a, source);
+  std::printf("%s: fp64 and conversion counters of %zu kernel(s) from the SASS of %s%s\n",
+              file.c_str(), a.kernels, source.c_str(),
+              a.not_listed.empty() ? "" : " (some kernels are not in it)");
+}
+
 std::string advice_of(const std::string& cause) {
   for (const AdvisorCause& c : advisor_catalogue())
     if (cause == c.id) return c.advice;
@@ -123,14 +162,21 @@ void run_advise(const AdviseOptions& o) {
     throw UsageError(
         "advise PROFILE.json reads a recorded profile: it takes no --scene or --variant");
   }
-  const nlohmann::json doc = read_json(profile_file);
+  nlohmann::json doc = read_json(profile_file);
+  SassListing listing;
+  if (!o.sass_file.empty()) {
+    listing = read_listing(o.sass_file);
+    annotate(doc, listing, o.sass_file, profile_file);
+  }
+  if (!o.annotated_file.empty()) write_json(o.annotated_file, doc);
   const std::vector<KernelAdvice> advice = advise_file(doc, profile_file);
   kernel_json(doc, o.source.kernel, profile_file);  // the kernel asked for exists, with lines
   nlohmann::json out = advice_json(doc, advice, o.top, profile_file);
   print_advice(doc, advice, o.source.kernel, o.top);
 
   if (!o.fixed_by.empty()) {
-    const nlohmann::json after_doc = read_json(o.fixed_by);
+    nlohmann::json after_doc = read_json(o.fixed_by);
+    if (!o.sass_file.empty()) annotate(after_doc, listing, o.sass_file, o.fixed_by);
     const std::vector<KernelAdvice> after = advise_file(after_doc, o.fixed_by);
     const KernelSourceProfile kb =
         kernel_source_profile_from_json(kernel_json(doc, o.source.kernel, profile_file));
@@ -188,6 +234,12 @@ const CommandRegistrar kAdvise{
       cmd->add_option("--fixed-by", o->fixed_by,
                       "The profile of a variant that fixes some findings: which it fixed, and "
                       "the estimate beside the measured gain");
+      cmd->add_option("--sass", o->sass_file,
+                      "The kernels' SASS (a cuobjdump -sass listing, or the raylab binary or a "
+                      "cubin to list with cuobjdump): fp64 and conversion counters per line "
+                      "where the chip's SASS metrics have none (GH100)");
+      cmd->add_option("--annotated-profile", o->annotated_file,
+                      "--sass: also write the profile with the listing's counters to FILE");
       cmd->add_option("--times", o->times_file,
                       "--fixed-by: a results file (raylab run) with both variants' kernel times");
       cmd->callback([o] {

@@ -14,6 +14,11 @@ target_link_libraries(raylab_profiling PUBLIC raylab_renderers nlohmann_json::nl
 if(RAYLAB_HAVE_CUDA)
   target_link_libraries(raylab_profiling PUBLIC CUDA::cudart_static)
 endif()
+# Where the toolkit's cuobjdump is, for the SASS listing's fp64 counters (sass_listing.cpp).
+if(CUDAToolkit_BIN_DIR)
+  set_property(SOURCE sass_listing.cpp APPEND PROPERTY
+               COMPILE_DEFINITIONS RAYLAB_CUDA_BIN_DIR="${CUDAToolkit_BIN_DIR}")
+endif()
 if(RAYLAB_HAVE_CUPTI)
   # CUPTI is loaded with dlopen (profiling/cupti_api.cpp), not linked: a binary that finds no
   # libcupti at run time still starts and says "CUPTI missing" instead of failing to load.

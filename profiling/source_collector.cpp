@@ -4,13 +4,18 @@
 // failure becomes the part's one-line reason.
 #include "profiling/source_collector.h"
 
+#include <unistd.h>
+
 #include <algorithm>
 #include <chrono>
 #include <cstdlib>
+#include <filesystem>
+#include <fstream>
 #include <map>
 #include <mutex>
 #include <optional>
 #include <set>
+#include <sstream>
 #include <stdexcept>
 #include <tuple>
 #include <utility>
@@ -21,6 +26,7 @@
 #include "profiling/gpu_devices.h"
 #include "profiling/metrics_collector.h"
 #include "profiling/occupancy.h"
+#include "profiling/sass_listing.h"
 #include "renderers/core/stopwatch.h"
 
 #ifdef RAYLAB_HAVE_CUPTI
@@ -752,7 +758,16 @@ std::map<std::string, nlohmann::json> launch_resources(int device) {
   std::map<std::string, nlohmann::json> out;
   using GetAttribute = CUresult(int*, CUfunction_attribute, CUfunction);
   using MaxBlocks = CUresult(int*, CUfunction, int, size_t);
+  // The runtime may launch a CUkernel (a library's context-independent handle) cast to a
+  // CUfunction; cuFuncGetAttribute refuses those, cuKernelGetAttribute takes them (with the
+  // device). The occupancy call accepts both.
+  using KernelAttribute = CUresult(int*, CUfunction_attribute, CUkernel, CUdevice);
+  using GetDevice = CUresult(CUdevice*, int);
   auto* get_attribute = driver_entry<GetAttribute>("cuFuncGetAttribute");
+  auto* kernel_attribute = driver_entry<KernelAttribute>("cuKernelGetAttribute");
+  CUdevice cu_device = 0;
+  auto* get_device = driver_entry<GetDevice>("cuDeviceGet");
+  const bool have_device = get_device && get_device(&cu_device, device) == CUDA_SUCCESS;
   auto* max_blocks = driver_entry<MaxBlocks>("cuOccupancyMaxActiveBlocksPerMultiprocessor");
   cudaDeviceProp prop{};
   const bool have_prop = cudaGetDeviceProperties(&prop, device) == cudaSuccess;
@@ -775,11 +790,21 @@ std::map<std::string, nlohmann::json> launch_resources(int device) {
                         {"dynamic_shared_bytes", s.dynamic_shared},
                         {"launches", s.launches},
                         {"shapes_varied", s.varied}};
+    std::string attribute_error;
     auto attribute = [&](CUfunction_attribute which) -> std::optional<int> {
       int v = 0;
-      if (!get_attribute || !s.function || get_attribute(&v, which, s.function) != CUDA_SUCCESS)
-        return std::nullopt;
-      return v;
+      if (!s.function) return std::nullopt;
+      const CUresult f =
+          get_attribute ? get_attribute(&v, which, s.function) : CUDA_ERROR_NOT_FOUND;
+      if (f == CUDA_SUCCESS) return v;
+      const CUresult k =
+          kernel_attribute && have_device
+              ? kernel_attribute(&v, which, reinterpret_cast<CUkernel>(s.function), cu_device)
+              : CUDA_ERROR_NOT_FOUND;
+      if (k == CUDA_SUCCESS) return v;
+      attribute_error = "cuFuncGetAttribute: CUresult " + std::to_string(int(f)) +
+                        ", cuKernelGetAttribute: CUresult " + std::to_string(int(k));
+      return std::nullopt;
     };
     const auto regs = attribute(CU_FUNC_ATTRIBUTE_NUM_REGS);
     const auto local = attribute(CU_FUNC_ATTRIBUTE_LOCAL_SIZE_BYTES);
@@ -792,6 +817,7 @@ std::map<std::string, nlohmann::json> launch_resources(int device) {
     j["local_bytes_per_thread"] = opt(local);
     j["static_shared_bytes"] = opt(shared);
     j["max_threads_per_block"] = opt(max_threads);
+    if (!attribute_error.empty()) j["attribute_error"] = attribute_error;
     if (regs && shared && have_prop) {
       KernelResources k{threads, static_cast<uint32_t>(*regs),
                         static_cast<uint32_t>(*shared) + s.dynamic_shared};
@@ -854,7 +880,7 @@ std::string kernel_level_counters(const std::function<void()>& work,
                                   std::vector<std::string>& skipped, nlohmann::json& seen) {
   std::vector<std::string> names;
   for (const std::string& m : sass_metrics) names.push_back(m + ".sum");
-  for (int attempt = 0; attempt < 12 && !names.empty(); ++attempt) {
+  for (size_t attempt = 0; attempt <= sass_metrics.size() && !names.empty(); ++attempt) {
     MetricsResult r = collect_gpu_metrics(names, work);
     if (r.status == "ok") {
       // What the range profiler saw, for a check that finds no kernel of a profiled name.
@@ -875,6 +901,57 @@ std::string kernel_level_counters(const std::function<void()>& work,
     names.erase(bad);
   }
   return names.empty() ? "the range profiler supports none of the SASS counters" : "";
+}
+
+// Each profiled kernel's cubin through cuobjdump -sass, its listing added to the kernels.
+nlohmann::json list_captured_cubins(nlohmann::json& kernels) {
+  std::set<uint64_t> crcs;
+  for (const nlohmann::json& k : kernels) crcs.insert(k.value("cubin_crc", uint64_t(0)));
+  SassListing listing;
+  std::string error;
+  for (uint64_t crc : crcs) {
+    const std::vector<uint8_t>* cubin = find_cubin(crc);
+    if (!cubin) continue;
+    const std::filesystem::path file =
+        std::filesystem::temp_directory_path() /
+        ("raylab-" + std::to_string(getpid()) + "-" + std::to_string(crc) + ".cubin");
+    {
+      std::ofstream out(file, std::ios::binary);
+      out.write(reinterpret_cast<const char*>(cubin->data()),
+                static_cast<std::streamsize>(cubin->size()));
+    }
+    std::string text;
+    error = run_cuobjdump_sass(file.string(), text);
+    std::error_code ec;
+    std::filesystem::remove(file, ec);
+    if (!error.empty()) break;
+    std::istringstream in(text);
+    listing.merge(parse_cuobjdump_sass(in));
+  }
+  if (!error.empty()) return unavailable_part(error);
+  return listing_part(annotate_with_listing(kernels, listing), "the captured cubins");
+}
+
+// The order of the passes: RAYLAB_SOURCE_PASS_ORDER when set (unknown names are ignored, missing
+// ones appended), else sampling, check, launches, sass.
+std::vector<std::string> source_pass_order() {
+  const std::vector<std::string> all = {"sampling", "check", "launches", "sass"};
+  std::vector<std::string> order;
+  if (const char* env = std::getenv("RAYLAB_SOURCE_PASS_ORDER")) {
+    std::string text = env;
+    for (size_t start = 0; start <= text.size();) {
+      size_t comma = text.find(',', start);
+      if (comma == std::string::npos) comma = text.size();
+      const std::string name = text.substr(start, comma - start);
+      if (std::find(all.begin(), all.end(), name) != all.end() &&
+          std::find(order.begin(), order.end(), name) == order.end())
+        order.push_back(name);
+      start = comma + 1;
+    }
+  }
+  for (const std::string& name : all)
+    if (std::find(order.begin(), order.end(), name) == order.end()) order.push_back(name);
+  return order;
 }
 
 }  // namespace
@@ -947,36 +1024,52 @@ nlohmann::json collect_source_profile(const std::function<void()>& work,
   cudaDeviceSynchronize();
   const double frame_ms = ms_since(plain_start);
 
-  // One more, with the launch callbacks on: each kernel's launch shape and resources.
-  std::map<std::string, nlohmann::json> launches;
-  if (std::string e = capture_launches(*a, work); !e.empty()) {
-    doc["launches"] = unavailable_part(e);
-  } else {
-    int device = 0;
-    cudaGetDevice(&device);
-    launches = launch_resources(device);
-    doc["launches"] = {{"status", launches.empty() ? "unavailable" : "ok"},
-                       {"reason", launches.empty() ? "no kernel launch was seen" : ""},
-                       {"kernels", launches.size()}};
-  }
-
+  // The passes, each over one more frame. PC sampling and the range profiler go before the SASS
+  // metrics pass: on an H100 (73a4e0a, CUPTI 13.0) both returned nothing for frames that
+  // followed a SASS pass in the same process (0 samples; no range), while the SASS pass
+  // itself worked after them. RAYLAB_SOURCE_PASS_ORDER (a comma list of sampling, check,
+  // launches, sass) reorders them, to find such interactions on a new toolkit.
   std::vector<PcRecord> records;
   std::vector<std::string> sass_metrics;
-  if (options.sass) {
-    SassPass sass = run_sass_pass(*a, work);
-    doc["sass"] = sass.part;
-    if (sass.part["status"] == "ok")
-      sass_metrics = sass.part["metrics"].get<std::vector<std::string> >();
-    records.insert(records.end(), sass.records.begin(), sass.records.end());
-  } else {
-    doc["sass"] = {{"status", "not requested"}};
-  }
-  if (options.sampling) {
-    SamplingPass sampling = run_sampling_pass(*a, work, options.sampling_period_log2);
-    doc["sampling"] = sampling.part;
-    records.insert(records.end(), sampling.records.begin(), sampling.records.end());
-  } else {
-    doc["sampling"] = {{"status", "not requested"}};
+  std::map<std::string, nlohmann::json> launches;
+  std::map<std::string, std::map<std::string, double> > level;
+  std::vector<std::string> level_skipped;
+  nlohmann::json level_seen;
+  std::string level_error = "not run";
+  doc["sass"] = {{"status", "not requested"}};
+  doc["sampling"] = {{"status", "not requested"}};
+  doc["check"] = {{"status", "not requested"}};
+  const std::vector<std::string> order = source_pass_order();
+  doc["pass_order"] = order;
+  for (const std::string& pass : order) {
+    if (pass == "launches") {
+      // With the launch callbacks on: each kernel's launch shape and resources.
+      if (std::string e = capture_launches(*a, work); !e.empty()) {
+        doc["launches"] = unavailable_part(e);
+      } else {
+        int device = 0;
+        cudaGetDevice(&device);
+        launches = launch_resources(device);
+        doc["launches"] = {{"status", launches.empty() ? "unavailable" : "ok"},
+                           {"reason", launches.empty() ? "no kernel launch was seen" : ""},
+                           {"kernels", launches.size()}};
+      }
+    } else if (pass == "sass" && options.sass) {
+      SassPass sass = run_sass_pass(*a, work);
+      doc["sass"] = sass.part;
+      if (sass.part["status"] == "ok")
+        sass_metrics = sass.part["metrics"].get<std::vector<std::string> >();
+      records.insert(records.end(), sass.records.begin(), sass.records.end());
+    } else if (pass == "sampling" && options.sampling) {
+      SamplingPass sampling = run_sampling_pass(*a, work, options.sampling_period_log2);
+      doc["sampling"] = sampling.part;
+      records.insert(records.end(), sampling.records.begin(), sampling.records.end());
+    } else if (pass == "check" && options.kernel_level_check && options.sass) {
+      // Every counter the SASS pass may configure; those the range profiler refuses are
+      // dropped and named, those the SASS pass then lacks are not compared.
+      level_error =
+          kernel_level_counters(work, source_sass_metrics(), level, level_skipped, level_seen);
+    }
   }
 
   Correlator correlate(*a);
@@ -985,18 +1078,14 @@ nlohmann::json collect_source_profile(const std::function<void()>& work,
       records, std::ref(correlate), source_root,
       [&](const std::string& file, uint32_t line) { return code.line(file, line); });
 
-  if (options.kernel_level_check && !sass_metrics.empty()) {
-    std::map<std::string, std::map<std::string, double> > level;
-    std::vector<std::string> skipped;
-    nlohmann::json seen;
-    std::string e = kernel_level_counters(work, sass_metrics, level, skipped, seen);
-    if (!e.empty()) {
-      doc["check"] = unavailable_part(e);
+  if (options.kernel_level_check && !sass_metrics.empty() && level_error != "not run") {
+    if (!level_error.empty()) {
+      doc["check"] = unavailable_part(level_error);
     } else {
       // Counters the range profiler lacks are not checked, and say so.
       std::vector<KernelSourceProfile> checked = kernels;
       for (KernelSourceProfile& k : checked) {
-        for (const std::string& s : skipped) {
+        for (const std::string& s : level_skipped) {
           const std::string metric = s.substr(0, s.size() - 4);
           k.totals.erase(metric);
           k.unattributed.counters.erase(metric);
@@ -1007,12 +1096,10 @@ nlohmann::json collect_source_profile(const std::function<void()>& work,
       nlohmann::json rows = check_against_kernel_level(checked, level, ok);
       doc["check"] = {{"status", ok ? "ok" : "failed"},
                       {"reason", ok ? "" : "a per-line sum differs from the kernel-level counter"},
-                      {"not_checked", skipped},
-                      {"kernel_level", seen},
+                      {"not_checked", level_skipped},
+                      {"kernel_level", level_seen},
                       {"rows", rows}};
     }
-  } else {
-    doc["check"] = {{"status", "not requested"}};
   }
 
   for (const KernelSourceProfile& k : kernels) {
@@ -1026,6 +1113,10 @@ nlohmann::json collect_source_profile(const std::function<void()>& work,
       crcs += (crcs.empty() ? "" : ", ") + std::to_string(c);
     doc["missing_cubins"] = crcs;
   }
+  // The fp64 and conversion counters the chip's SASS metrics lack, from the SASS of the very
+  // cubins that ran (sass_listing.h); without cuobjdump the part says so and the advisor names
+  // the counters it could not read.
+  doc["sass_listing"] = list_captured_cubins(doc["kernels"]);
   // The advisor's top findings per kernel (profiling/advisor.h), from what was just measured.
   // A failure here must not cost the measured profile: it is recorded instead.
   try {

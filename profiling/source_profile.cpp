@@ -523,6 +523,8 @@ nlohmann::json check_against_kernel_level(
     for (const auto& [name, total] : k.totals) per_line.try_emplace(name, 0);
     auto level = kernel_level.find(k.name);
     for (const auto& [name, sum] : per_line) {
+      // Counters raylab derives itself (raylab__*, from the SASS listing) have no kernel level.
+      if (name.starts_with(kDerivedCounterPrefix)) continue;
       nlohmann::json row = {{"kernel", k.name}, {"counter", name}, {"per_line_sum", sum}};
       bool row_ok = false;
       if (level != kernel_level.end()) {

@@ -11,9 +11,14 @@
 #include <nlohmann/json.hpp>
 #include <optional>
 #include <string>
+#include <string_view>
 #include <vector>
 
 namespace raylab {
+
+// The prefix of the counters raylab derives rather than CUPTI counts (sass_listing.h): the
+// kernel-level check leaves them out.
+inline constexpr std::string_view kDerivedCounterPrefix = "raylab__";
 
 // The SASS metrics a source profile asks for, per instruction. The first two are required; the
 // rest are recorded where the device offers them.

@@ -33,9 +33,11 @@
 #                    cuda-shared (source-profiles has the other four), cuda-bvh against
 #                    cuda-bvh-general at 1 spp too, and experiments/specs/advisor-pairs.json (the
 #                    six variants' kernel times): what raylab advise is checked against
+#   source-orders    raylab profile --source --calibration under each order of the collector's
+#                    passes (SOURCE_ORDERS, RAYLAB_SOURCE_PASS_ORDER): which pass breaks which
 #   source-smoke     the raylab target alone (no tests), then raylab profile --source
 #                    --calibration and cuda-fixed at 640x360: the collector's first look, cheap
-#   validate-source  scripts/validate-source.sh (per-line counters against ncu's source page)
+#   validate-source  scripts/validate-source.sh (per-PC and per-line counters against ncu)
 #   probe-shared     scripts/probes/probe-shared-metric.sh (what the shared-load counter counts)
 #   probe-l2         scripts/probes/probe-l2-clients.sh (the collector's and ncu's L2 counters
 #                    by client)
@@ -161,6 +163,16 @@ run_step() {  # name, directory for its logs
       "$bin" profile --source "${paper[@]}" --spp 1 --variant cuda-bvh --against cuda-bvh-general \
         --top 25 --json "$dir/source-cuda-bvh-1spp.json" || rc=1
       return $rc ;;
+    source-orders) ensure_raylab "$dir" || return 1
+      # The calibration kernel's profile under each order of the collector's passes
+      # (RAYLAB_SOURCE_PASS_ORDER): which pass leaves CUPTI unable to run which.
+      local order
+      for order in ${SOURCE_ORDERS:-sampling,check,launches,sass sass,sampling,check,launches}; do
+        RAYLAB_SOURCE_PASS_ORDER=$order "$bin" profile --source --calibration \
+          --json "$dir/calibration-$order.json" >"$dir/calibration-$order.log" 2>&1
+        echo "order $order: exit $?; $(grep -E 'unavailable|samples|FAILED|check' \
+          "$dir/calibration-$order.log" | head -4 | tr '\n' ' ')"
+      done ;;
     source-smoke) { cmake --preset gpu -DBUILD_TESTING=OFF && cmake --build --preset gpu \
         --target raylab -j "$(nproc)"; } >"$dir/build.log" 2>&1 || { tail -n 30 "$dir/build.log"; return 1; }
       "$bin" profile --source --calibration --json "$dir/source-calibration.json"
@@ -227,7 +239,8 @@ SPEC
         --gtest_filter='*SpawningCase*:*LightOnTheSurface*:*CudaAgreement*:*CudaReference*' ;;
     source-tests-prebuilt) [ -x .prebuilt/raylab_tests_gpu ] ||
         { echo "no .prebuilt/raylab_tests_gpu: scripts/make-device-prebuilt.sh --tests"; return 1; }
-      .prebuilt/raylab_tests_gpu --gtest_filter='*SourceProfile*' ;;
+      RAYLAB_TEST_BINARY=$PWD/.prebuilt/raylab .prebuilt/raylab_tests_gpu \
+        --gtest_filter='*SourceProfile*' ;;
     spawn-cost) ensure_raylab "$dir" || return 1
       [ -f .spawn-base/COMMIT ] || { echo "no .spawn-base/: scripts/make-spawn-base.sh, carry it"; return 1; }
       echo "before: $(cat .spawn-base/COMMIT)"
@@ -241,7 +254,8 @@ SPEC
         "${ROUNDS:-5}" "$dir/cpu" | tee "$dir/spawn-cost-cpu.md" ;;
     sweep-spp-paper) ensure_raylab "$dir" || return 1
       "$bin" run experiments/specs/sweep-spp-paper.json -o "$dir/sweep-spp-paper.json" --force &&
-        "$bin" report "$dir/sweep-spp-paper.json" -o "$dir/report" --format md,csv ;;
+        RAYLAB_PYTHON=$(command -v python3) "$bin" report "$dir/sweep-spp-paper.json" \
+          -o "$dir/report" --format md,csv ;;
     lbvh-leaves) ensure_raylab "$dir" || return 1
       for leaf in ${LEAVES:-1 4 2 8}; do
         RAYLAB_LBVH_LEAF_SIZE=$leaf "$bin" run experiments/specs/sweep-spheres.json \
