@@ -5,10 +5,14 @@
 #   - ncu on the same frame of the same inputs (`raylab profile --metrics none`, warm-up then
 #     the frame: ncu profiles only the frame's launches, found by a first cheap ncu run), with
 #     the SourceCounters and WarpStateStats sections, PC sampling at raylab's period, the source
-#     page exported as CSV (--print-source cuda,sass, and the SASS view for the totals);
-#   - profiling/validation/source_validation.py: per kernel, instructions executed and
-#     divergent branch targets equal on every line, the five lines with the most PC samples the
-#     same in both, each line's share of the samples within 5 points.
+#     page exported as CSV (--print-source cuda,sass, and the SASS view: every instruction);
+#   - profiling/validation/source_validation.py: per kernel, every PC's warp and thread
+#     instructions equal to the SASS view's at the same offset; per line, both tools' counts
+#     grouped by raylab's line of each PC: instructions executed and divergent branch targets
+#     equal on every line, the five lines with the most PC samples the same in both, each
+#     line's share of the samples within 5 points; and ncu's source-page rows (which add the
+#     inlined callees ncu also lists under a call site) equal to raylab's per-PC counts summed
+#     at ncu's level. It reruns offline on the recorded files: source_validation.py --from DIR.
 # Writes the Markdown report to $OUT/source-validation-<gpu>-<commit>.md when $OUT is set, else
 # to reports/baselines/source-validation-<gpu>-<commit>.md; every run's files (logs, raylab's
 # JSON, ncu's CSVs, the exact commands) go to $OUT/source-validation/ (without $OUT:

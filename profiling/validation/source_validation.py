@@ -11,23 +11,36 @@ For each variant the work directory holds
   VARIANT.frame.csv     ncu --import R --page raw --csv (optional): the launches ncu profiled,
                         which each page must show as many of
   VARIANT.error         (optional) why the script could not produce the files above
-Per kernel, line by line:
-  - instructions executed (raylab smsp__sass_inst_executed, ncu "Instructions Executed") and
-    divergent branch targets (raylab smsp__sass_branch_targets_threads_divergent, ncu "Divergent
-    Branches") equal exactly on every line (SASS counters are deterministic for the same inputs),
-    and the kernel's total over all PCs equal to ncu's SASS view;
-  - the five lines with the most PC samples the same set in both tools (raylab's line samples,
-    ncu's "Warp Stall Sampling (All Samples)"), and each of those lines' share of the kernel's
-    samples within 5 percentage points.
+  commands.txt          (optional) the commands that wrote them, appended to the report
+Per kernel:
+  - per PC: raylab's pc_inst_executed and pc_thread_inst_executed (each line's per-PC arrays,
+    at pc_offsets) against ncu's SASS view ("Instructions Executed", "Thread Instructions
+    Executed") at the same offset from the function's first address, exactly (SASS counters
+    are deterministic for the same inputs), and the kernel total over all PCs; ncu's
+    instructions on no raylab line must be raylab's unattributed ones (padding after the
+    function's end: none executed);
+  - per line, both tools' counts grouped by the same mapping of PCs to lines, raylab's (each PC
+    on its innermost line, as cuptiGetSassToSourceCorrelation gives it): instructions executed
+    and divergent branch targets (ncu's "Divergent Branches" per instruction) exactly; the five
+    lines with the most PC samples (ncu's "Warp Stall Sampling (All Samples)" per instruction)
+    the same set, each of those lines' share of the kernel's samples within 5 points;
+  - ncu's source page at ncu's own level. ncu lists an instruction under the line of every row
+    of the cubin's line table stated at the instruction's address: the innermost line and, for
+    inlined code, the call sites ptxas restates there (not the whole inline chain), and each
+    CUDA line's row sums the instructions listed under it, callees included. raylab's line of
+    each PC must be among the lines ncu lists it under, and each of ncu's line rows must equal
+    raylab's per-PC instructions summed over the PCs ncu lists there.
 Files are matched by path suffix (raylab records paths relative to the checkout, ncu prints
-them as the compiler saw them). ncu lists an inlined instruction under every line of its
-inlining stack; raylab counts it once, on the innermost line. Each instruction is counted once
-here too: on the line of its listed lines that no shallower instruction also lists (the call
-sites have instructions of their own one level up), and where that leaves several, on the one
-raylab has (the report says how many went which way).
+them as the compiler saw them). reports/baselines/source-validation-h100-7e3839d.md has the
+evidence for ncu's rule and why comparing ncu's line rows with raylab's lines failed.
+
+Offline, on a directory of recorded files (scripts/validate-source.sh's source-validation/, or a
+copy): source_validation.py --from DIR [--report FILE] [--header TEXT] [VARIANT...]; without
+variants, every VARIANT.raylab.json (or VARIANT.error) in DIR.
 
 Exit status: 0 every check passes, 1 a check fails, 2 bad input (the report names the file and
-what is wrong).
+what is wrong; a profile without per-PC arrays, written before they were recorded, is bad
+input: it cannot be compared instruction by instruction).
 
 Helpers for the script (each exits 2 on bad input):
   --sampling-interval RAYLAB.json     ncu's --warp-sampling-interval for raylab's period
@@ -49,6 +62,7 @@ from collections import defaultdict
 
 INST = "smsp__sass_inst_executed"
 DIVERGENT = "smsp__sass_branch_targets_threads_divergent"
+THREADS = "smsp__sass_thread_inst_executed"
 COUNTERS = (INST, DIVERGENT)
 COUNTER_TITLES = {INST: "instructions executed", DIVERGENT: "divergent branch targets"}
 TOP_N = 5
@@ -72,8 +86,11 @@ COLUMNS = {
                 "smsp__branch_targets_threads_divergent.sum"),
     "samples": ("Warp Stall Sampling (All Samples)", "# Samples", "smsp__pcsamp_sample_count",
                 "Sampling Data (All)"),
+    THREADS: ("Thread Instructions Executed", "thread_inst_executed",
+              "smsp__sass_thread_inst_executed", "smsp__sass_thread_inst_executed.sum"),
 }
-METRIC_KEYS = (INST, DIVERGENT, "samples")
+METRIC_KEYS = (INST, DIVERGENT, "samples")  # required on both pages
+OPTIONAL_KEYS = (THREADS,)  # compared per PC where the page has the column
 FILE_BANNERS = ("file path", "file name", "file")
 FUNCTION_BANNERS = ("function name", "kernel name", "function")
 
@@ -92,7 +109,8 @@ class NcuLaunch:
     def __init__(self, function):
         self.function = function
         self.blocks = set()  # files (or None) whose block has been read for this launch
-        self.sass = {}  # address -> {"values": {key: float}, "locs": [(file, line)], "text"}
+        # address -> {"values": {key: float}, "locs": [(file, line)], "text": the SASS}
+        self.sass = {}
         self.line_rows = {}  # (file, line) -> {"values": {key: float}, "code": str}
 
 
@@ -198,12 +216,16 @@ def parse_ncu_source(text, path, need_line=True):
         if _is_address(address) or (line_text.isdigit() and address in ("", "-")):
             values = {k: _number(cell(k), path, row_no, cols["header"][cols[k]])
                       for k in METRIC_KEYS}
+            values.update({k: _number(cell(k), path, row_no, cols["header"][cols[k]])
+                           for k in OPTIONAL_KEYS if cols[k] is not None})
         if _is_address(address):
             key = address.lower()
             loc = (file, cur_line) if cols["line"] is not None and cur_line is not None else None
             entry = cur.sass.get(key)
             if entry is None:
-                entry = cur.sass[key] = {"values": values, "locs": []}
+                at = cols["address"] + 1  # the SASS text follows the address
+                text = row[at].strip() if at < len(row) else ""
+                entry = cur.sass[key] = {"values": values, "locs": [], "text": text}
             elif entry["values"] != values:
                 raise BadInput(
                     f"{path}, row {row_no}: address {address} of "
@@ -354,49 +376,68 @@ def match_kernels(raylab_kernels, ncu_names):
     return result
 
 
-def attribute(launches, file_of, raylab_lines):
-    """Per (file, line), ncu's counters with each instruction counted once, and how the
-    instructions listed under several lines were placed: {"several", "structure", "raylab",
-    "order"}. file_of maps ncu's file names to raylab's."""
-    per_line = defaultdict(lambda: dict.fromkeys(METRIC_KEYS, 0.0))
-    stats = dict.fromkeys(("instructions", "several", "structure", "raylab", "order"), 0)
-    for launch in launches:
-        locs = {}
+# ---------------------------------------------------------------------------------------------
+# instructions by PC offset
+
+def raylab_pcs(rk, path):
+    """raylab's instructions of one kernel by PC offset in its function: {offset: {"loc":
+    (file, line), INST: warp instructions, THREADS: thread instructions or None}}, from each
+    line's pc_offsets, pc_inst_executed and pc_thread_inst_executed (the line each PC counts
+    on is the one cuptiGetSassToSourceCorrelation gave it). BadInput when the profile has no
+    per-PC counts or they do not fit."""
+    pcs, have = {}, False
+    for line in rk["lines"]:
+        offsets = line.get("pc_offsets")
+        if offsets is None:
+            continue
+        have = True
+        where = f"{path}: kernel {rk['name']}, line {line['file']}:{line['line']}"
+        inst, threads = line.get("pc_inst_executed"), line.get("pc_thread_inst_executed")
+        if not isinstance(offsets, list) or not isinstance(inst, list) or \
+                len(inst) != len(offsets) or (threads is not None and (
+                    not isinstance(threads, list) or len(threads) != len(offsets))):
+            raise BadInput(f"{where}: pc_offsets, pc_inst_executed and pc_thread_inst_executed "
+                           f"are not lists of the same length")
+        for i, offset in enumerate(offsets):
+            if not isinstance(offset, int) or offset < 0:
+                raise BadInput(f"{where}: pc_offsets[{i}] is {offset!r}, not an offset")
+            if offset in pcs:
+                raise BadInput(f"{where}: PC offset {offset:#x} is also on "
+                               f"{_loc_text(pcs[offset]['loc'])}")
+            pcs[offset] = {"loc": (line["file"], line["line"]), INST: float(inst[i] or 0),
+                           THREADS: float(threads[i] or 0) if threads is not None else None}
+    if not have:
+        raise BadInput(f"{path}: kernel {rk['name']} has no per-PC counts (pc_offsets, "
+                       f"pc_inst_executed): a profile written before they were recorded cannot "
+                       f"be compared instruction by instruction; profile again")
+    return pcs
+
+
+def launch_base(launch):
+    """The address of a launch's first instruction: ncu's addresses are absolute, raylab's PCs
+    offsets in the function; the SASS view lists every instruction from the function's
+    start."""
+    return min(int(a, 16) for a in launch.sass)
+
+
+def ncu_pcs(launches, bases=None):
+    """ncu's instructions by offset from each launch's base, summed over the launches: {offset:
+    {"values": {key: float}, "text": SASS}}."""
+    out = {}
+    for i, launch in enumerate(launches):
+        base = bases[i] if bases else launch_base(launch)
         for address, entry in launch.sass.items():
-            mapped = []
-            for f, line in entry["locs"]:
-                loc = (file_of(f), line)
-                if loc not in mapped:
-                    mapped.append(loc)
-            locs[address] = mapped
-        sets = {frozenset(v) for v in locs.values() if v}
-        for address, entry in launch.sass.items():
-            where = locs[address]
-            if not where:
-                continue  # no line information: raylab's "unattributed"
-            stats["instructions"] += 1
-            chosen = where[0]
-            if len(where) > 1:
-                stats["several"] += 1
-                s = frozenset(where)
-                shallower = set().union(*(t for t in sets if t < s))
-                candidates = [loc for loc in where if loc not in shallower] or where
-                known = [loc for loc in candidates if loc in raylab_lines]
-                if len(candidates) == 1:
-                    chosen, how = candidates[0], "structure"
-                elif len(known) == 1:
-                    chosen, how = known[0], "raylab"
-                else:
-                    chosen, how = candidates[0], "order"
-                stats[how] += 1
-            for k in METRIC_KEYS:
-                per_line[chosen][k] += entry["values"][k]
-    return dict(per_line), stats
+            offset = int(address, 16) - base
+            acc = out.setdefault(offset, {"values": {}, "text": entry.get("text", "")})
+            for k, v in entry["values"].items():
+                acc["values"][k] = acc["values"].get(k, 0.0) + v
+    return out
 
 
 def line_row_check(launches, file_of):
     """ncu's own CUDA-line rows against the sum of the SASS rows listed under them:
-    (lines that agree, lines compared). A row includes its inlined callees."""
+    (lines that agree, lines compared). A row includes the instructions of the functions
+    inlined at that line wherever the line table restates the line (see source_page_check)."""
     sums = defaultdict(float)
     rows = {}
     for i, launch in enumerate(launches):
@@ -409,6 +450,37 @@ def line_row_check(launches, file_of):
     return agree, len(rows)
 
 
+def source_page_check(launches, bases, ours, file_of):
+    """ncu's source page at ncu's own level. ncu lists a SASS instruction under every line the
+    cubin's line table states at the instruction's address (the innermost line, and the call
+    sites of the inlined functions where the table restates them there), and each CUDA line's
+    row sums the instructions listed under it. raylab's line of each PC must be one of the lines
+    ncu lists it under, and each of ncu's line rows must equal raylab's per-PC instructions
+    summed over the PCs ncu lists under that line. Returns {"missing": [(offset, loc)],
+    "rows": [(loc, raylab, ncu)] that differ, "compared": rows compared, "pcs": PCs listed,
+    "several": PCs listed under more than one line, "inclusive": {loc: (raylab, ncu)}}."""
+    listed = defaultdict(set)  # offset -> the (raylab file, line) ncu lists it under
+    under = defaultdict(set)  # (raylab file, line) -> offsets ncu lists under it
+    rows = defaultdict(float)  # (raylab file, line) -> ncu's row, summed over the launches
+    for i, launch in enumerate(launches):
+        base = bases[i]
+        for address, entry in launch.sass.items():
+            offset = int(address, 16) - base
+            for f, line in entry["locs"]:
+                loc = (file_of(f), line)
+                listed[offset].add(loc)
+                under[loc].add(offset)
+        for (f, line), r in launch.line_rows.items():
+            rows[(file_of(f), line)] += r["values"][INST]
+    missing = sorted((o, p["loc"]) for o, p in ours.items() if p["loc"] not in listed.get(o, ()))
+    inclusive = {loc: (sum(ours[o][INST] for o in under.get(loc, ()) if o in ours), value)
+                 for loc, value in rows.items()}
+    bad = sorted(((loc, a, b) for loc, (a, b) in inclusive.items() if a != b),
+                 key=lambda d: (str(d[0][0]), d[0][1]))
+    return {"missing": missing, "rows": bad, "compared": len(rows), "pcs": len(listed),
+            "several": sum(1 for s in listed.values() if len(s) > 1), "inclusive": inclusive}
+
+
 # ---------------------------------------------------------------------------------------------
 # the comparison
 
@@ -416,6 +488,8 @@ TOTAL = ("kernel total over all PCs", None)  # the row of the per-line table for
 
 
 def _loc_text(loc):
+    if loc is None:
+        return "(no line)"
     return loc[0] if loc == TOTAL else f"{loc[0]}:{loc[1]}"
 
 
@@ -434,7 +508,67 @@ def top_lines(samples, n=TOP_N):
     return ranked[:n]
 
 
-def compare_kernel(rk, launches, sass_launches, ncu_name, path, min_samples, raylab_doc):
+def _differing_table(details, title, rows, code):
+    details += [f"{title} ({len(rows)}"
+                + (f", first {MAX_LISTED} listed" if len(rows) > MAX_LISTED else "") + "):", "",
+                "| line | code | raylab | ncu | raylab - ncu |", "|---|---|---|---|---|"]
+    for loc, a, b in rows[:MAX_LISTED]:
+        details.append(f"| {_cell(_loc_text(loc))} | {_cell(code.get(loc, '')[:60])} | "
+                       f"{_fmt(a)} | {_fmt(b)} | {_fmt(a - b)} |")
+    details.append("")
+
+
+def compare_pcs(ours, theirs, rk, complete=True):
+    """Per PC offset: raylab's warp (and thread) instructions against ncu's SASS view.
+    (differing rows [(offset, SASS, raylab's line, what, raylab, ncu)], what was compared,
+    the PCs only ncu has)."""
+    unattributed = rk.get("unattributed") or {}
+    bad, only_ncu_inst, only_ncu = [], 0.0, []
+    threads_compared = 0
+    for offset in sorted(set(ours) | set(theirs)):
+        mine, their = ours.get(offset), theirs.get(offset)
+        if their is None:
+            bad.append((offset, "", mine["loc"], "instructions", mine[INST], None))
+            continue
+        n_inst = their["values"].get(INST, 0.0)
+        if mine is None:
+            only_ncu.append(offset)
+            only_ncu_inst += n_inst
+            continue
+        if mine[INST] != n_inst:
+            bad.append((offset, their["text"], mine["loc"], "instructions", mine[INST], n_inst))
+        n_threads = their["values"].get(THREADS)
+        if mine[THREADS] is not None and n_threads is not None:
+            threads_compared += 1
+            if mine[THREADS] != n_threads:
+                bad.append((offset, their["text"], mine["loc"], "thread instructions",
+                            mine[THREADS], n_threads))
+    # ncu's instructions on no raylab line are raylab's unattributed PCs (no line information:
+    # raylab counts them only in its unattributed total), or padding after the function's end,
+    # never executed. The source page lists no instruction without a line: nothing to compare
+    # when it stands in for the SASS view.
+    r_unattributed = float((unattributed.get("counters") or {}).get(INST) or 0)
+    if complete and only_ncu_inst != r_unattributed:
+        bad.append((None, f"{len(only_ncu)} PC(s) on no raylab line", None, "instructions",
+                    r_unattributed, only_ncu_inst))
+    both = len(set(ours) & set(theirs))
+    scope = f"{both:,} PCs" + (", warp and thread instructions" if threads_compared else "")
+    extra = ""
+    if only_ncu:
+        extra = f"; {len(only_ncu)} more on no raylab line, " + (
+            "none executed" if not only_ncu_inst else
+            f"{_fmt(only_ncu_inst)} executed" + (", raylab's unattributed"
+                                                   if only_ncu_inst == r_unattributed else ""))
+    return bad, scope, extra
+
+
+def _first(bad):
+    offset, text = bad[0][0], bad[0][1]
+    return f"PC {offset:#x}" if offset is not None else text
+
+
+def compare_kernel(rk, launches, sass_launches, ncu_name, path, min_samples, raylab_doc,
+                   raylab_path=None):
     """One kernel: {"checks": {name: (ok, summary)}, "details": [markdown lines]}; ok is
     True, False or None (not judged)."""
     raylab_files = sorted({line["file"] for line in rk["lines"]})
@@ -445,7 +579,7 @@ def compare_kernel(rk, launches, sass_launches, ncu_name, path, min_samples, ray
             files[f] = match_file(f, raylab_files, path)
         return files[f]
 
-    ours = {}
+    ours = {}  # (file, line) -> raylab's counters
     for line in rk["lines"]:
         loc = (line["file"], line["line"])
         counters = line.get("counters") or {}
@@ -454,12 +588,29 @@ def compare_kernel(rk, launches, sass_launches, ncu_name, path, min_samples, ray
             entry[k] += float(counters.get(k) or 0)
         entry["samples"] += float(line.get("samples") or 0)
         entry["code"] = entry["code"] or (line.get("code") or "")
+    our_pcs = raylab_pcs(rk, raylab_path or path)
     for launch in launches:
         for entry in launch.sass.values():
             for f, _ in entry["locs"]:
                 file_of(f)
-    theirs, stats = attribute(launches, file_of, set(ours))
-    agree, rows_compared = line_row_check(launches, file_of)
+
+    # ncu's instructions by PC: the SASS view (every instruction), else the SASS rows of the
+    # source page. The source page's addresses are offsets from the same base.
+    per_pc_page = sass_launches if sass_launches else launches
+    pc_bases = [launch_base(launch) for launch in per_pc_page]
+    their_pcs = ncu_pcs(per_pc_page, pc_bases)
+    src_bases = (pc_bases if sass_launches and len(sass_launches) == len(launches) else
+                 [launch_base(launch) for launch in launches])
+
+    # ncu's counts grouped by raylab's line of each PC: the same PCs on the same lines.
+    theirs = defaultdict(lambda: dict.fromkeys(METRIC_KEYS, 0.0))
+    ncu_no_line = dict.fromkeys(METRIC_KEYS, 0.0)
+    for offset, entry in their_pcs.items():
+        target = theirs[our_pcs[offset]["loc"]] if offset in our_pcs else ncu_no_line
+        for k in METRIC_KEYS:
+            target[k] += entry["values"].get(k, 0.0)
+    theirs = dict(theirs)
+
     code = {}
     for launch in launches:
         for (f, line), r in launch.line_rows.items():
@@ -475,71 +626,140 @@ def compare_kernel(rk, launches, sass_launches, ncu_name, path, min_samples, ray
     unsupported = set(sass.get("unsupported") or [])
     keys = sorted(set(ours) | set(theirs), key=lambda k: (str(k[0]), k[1]))
     file_pairs = sorted((f, m) for f, m in files.items() if f)
+    page = source_page_check(launches, src_bases, our_pcs, file_of)
+    agree, rows_compared = line_row_check(launches, file_of)
     details += [f"ncu's function: `{ncu_name}`; {len(launches)} "
                 f"launch{'' if len(launches) == 1 else 'es'}; files matched: " + (
         ", ".join(f"`{f}` = `{m}`" if f != m else f"`{f}` (no raylab line)"
                   for f, m in file_pairs) or "none") + ".", "",
-                f"Instructions listed under several lines (inlined code): {stats['several']} of "
-                f"{stats['instructions']}; placed on the innermost line by the address sets: "
-                f"{stats['structure']}, by raylab's lines: {stats['raylab']}, by order "
-                f"(ambiguous): {stats['order']}. ncu's own CUDA-line rows equal the sum of the "
-                f"instructions listed under them on {agree} of {rows_compared} lines.", ""]
+                f"Instructions compared by PC offset: raylab's {len(our_pcs):,} PCs against "
+                f"ncu's {'SASS view' if sass_launches else 'source page (no SASS view)'} "
+                f"({len(their_pcs):,} instructions, offsets from the function's first "
+                f"address). Lines: both tools' instructions grouped by raylab's line of each PC "
+                f"(its innermost line).", "",
+                f"ncu's source page lists {page['several']:,} of {page['pcs']:,} instructions "
+                f"under more than one line: every line the line table states at the "
+                f"instruction's address, the innermost and, for inlined code, the call sites "
+                f"restated there. raylab's line is among them for "
+                f"{len(our_pcs) - len(page['missing']):,} of {len(our_pcs):,} PCs. ncu's own "
+                f"CUDA-line rows equal the sum of the instructions listed under them on {agree} "
+                f"of {rows_compared} lines.", ""]
     own_check = raylab_doc.get("check") or {}
     if own_check:
         details += [f"raylab's own check (per-line sums against the kernel-level counters): "
                     f"{own_check.get('status', '?')}"
                     + (f" ({own_check['reason']})" if own_check.get("reason") else "") + ".", ""]
 
-    # SASS counters, line by line.
-    total_rows = {}
-    if sass_launches is not None:
-        for k in COUNTERS:
-            total_rows[k] = sum(e["values"][k] for launch in sass_launches
-                                for e in launch.sass.values())
-    for k in COUNTERS:
-        title = COUNTER_TITLES[k]
-        if sass.get("status", "ok") != "ok":
-            checks[k] = (False, f"FAIL (raylab's SASS counters {sass.get('status')}: "
-                                f"{sass.get('reason', '')})")
-            continue
-        if k in unsupported:
-            checks[k] = (False, f"FAIL (raylab lists {k} as unsupported)")
-            continue
-        diffs = [(loc, ours.get(loc, {}).get(k, 0.0), theirs.get(loc, {}).get(k, 0.0))
-                 for loc in keys]
-        compared = [d for d in diffs if d[1] or d[2]]
-        bad = [d for d in compared if d[1] != d[2]]
-        scope = f"{len(compared)} lines"
-        rk_total = (rk.get("totals") or {}).get(k)
-        if k in total_rows and rk_total is not None:
-            if float(rk_total) != total_rows[k]:
-                bad.append((TOTAL, float(rk_total), total_rows[k]))
-            scope += " and the kernel total"
-        checks[k] = (not bad, f"pass ({scope}, {_fmt(float(rk_total))} in all)"
-                     if not bad and rk_total is not None else f"pass ({scope})" if not bad else
-                     f"FAIL ({len(bad)} differ, of {scope}; first {_loc_text(bad[0][0])})")
+    # Instructions, PC by PC.
+    if sass.get("status", "ok") != "ok":
+        fail = (False, f"FAIL (raylab's SASS counters {sass.get('status')}: "
+                       f"{sass.get('reason', '')})")
+        checks["pc"] = checks[INST] = checks[DIVERGENT] = checks["page"] = fail
+    else:
+        bad, scope, extra = compare_pcs(our_pcs, their_pcs, rk, complete=bool(sass_launches))
+        rk_total = (rk.get("totals") or {}).get(INST)
+        if sass_launches and rk_total is not None:
+            # Every instruction, with or without a line, against the SASS view's total.
+            n_total = sum(e["values"].get(INST, 0.0) for e in their_pcs.values())
+            if float(rk_total) != n_total:
+                bad.append((None, "kernel total over all PCs", None, "instructions",
+                            float(rk_total), n_total))
+            scope += f", and the kernel total, {_fmt(float(rk_total))} in all"
+        scope += extra
+        ok = not bad
+        summary = f"pass ({scope})" if ok else \
+            f"FAIL ({len(bad)} differ, of {scope}; first {_first(bad)})"
+        checks["pc"] = (ok, summary)
         if bad:
-            details += [f"Lines whose {title} differ ({len(bad)}"
+            details += [f"PCs whose counts differ ({len(bad)}"
                         + (f", first {MAX_LISTED} listed" if len(bad) > MAX_LISTED else "")
-                        + "):", "", "| line | code | raylab | ncu | raylab - ncu |",
-                        "|---|---|---|---|---|"]
-            for loc, a, b in bad[:MAX_LISTED]:
-                details.append(f"| {_cell(_loc_text(loc))} | {_cell(code.get(loc, '')[:60])} | "
-                               f"{_fmt(a)} | {_fmt(b)} | {_fmt(a - b)} |")
+                        + "):", "", "| PC offset | SASS | raylab's line | count | raylab | ncu |",
+                        "|---|---|---|---|---|---|"]
+            for offset, text, loc, what, a, b in bad[:MAX_LISTED]:
+                details.append(f"| {'' if offset is None else f'{offset:#x}'} | "
+                               f"{_cell(text[:50])} | {_cell(_loc_text(loc))} | {what} | "
+                               f"{'-' if a is None else _fmt(a)} | "
+                               f"{'-' if b is None else _fmt(b)} |")
             details.append("")
+
+        # SASS counters, line by line, on raylab's lines.
+        for k in COUNTERS:
+            if k in unsupported:
+                checks[k] = (False, f"FAIL (raylab lists {k} as unsupported)")
+                continue
+            diffs = [(loc, ours.get(loc, {}).get(k, 0.0), theirs.get(loc, {}).get(k, 0.0))
+                     for loc in keys]
+            compared = [d for d in diffs if d[1] or d[2]]
+            bad_lines = [d for d in compared if d[1] != d[2]]
+            scope = f"{len(compared)} lines"
+            total = sum(d[1] for d in diffs)
+            checks[k] = (not bad_lines, f"pass ({scope}, {_fmt(total)} in all)" if not bad_lines
+                         else f"FAIL ({len(bad_lines)} differ, of {scope}; first "
+                              f"{_loc_text(bad_lines[0][0])})")
+            if bad_lines:
+                _differing_table(details, f"Lines whose {COUNTER_TITLES[k]} differ", bad_lines,
+                                 code)
+
+        # ncu's source page, at ncu's level.
+        problems = []
+        if page["missing"]:
+            offset, loc = page["missing"][0]
+            problems.append(f"{len(page['missing'])} PC(s) not under raylab's line on ncu's "
+                            f"page; first PC {offset:#x} on {_loc_text(loc)}")
+        if page["rows"]:
+            problems.append(f"{len(page['rows'])} of {page['compared']} line rows differ; first "
+                            f"{_loc_text(page['rows'][0][0])}")
+        checks["page"] = (not problems, "pass ({} line rows; every PC under raylab's line, {:,} "
+                          "also under call-site lines)".format(page["compared"], page["several"])
+                          if not problems else "FAIL (" + "; ".join(problems) + ")")
+        if page["missing"]:
+            details += [f"PCs that ncu's source page does not list under raylab's line "
+                        f"({len(page['missing'])}"
+                        + (f", first {MAX_LISTED} listed" if len(page["missing"]) > MAX_LISTED
+                           else "") + "):", "", "| PC offset | raylab's line |", "|---|---|"]
+            details += [f"| {o:#x} | {_cell(_loc_text(loc))} |"
+                        for o, loc in page["missing"][:MAX_LISTED]] + [""]
+        if page["rows"]:
+            _differing_table(details, "ncu's CUDA-line rows that differ from raylab's per-PC "
+                             "instructions summed over the PCs ncu lists there", page["rows"],
+                             code)
+
     busiest = sorted(keys, key=lambda loc: (-theirs.get(loc, {}).get(INST, 0.0), loc))[:10]
+    inclusive = page["inclusive"]
     if busiest:
-        details += ["Lines with the most instructions executed (ncu):", "",
-                    "| line | code | raylab inst | ncu inst | raylab divergent | ncu divergent |",
-                    "|---|---|---|---|---|---|"]
+        details += ["Lines with the most instructions executed (ncu, on raylab's lines); ncu's "
+                    "source-page row adds the instructions it also lists there (inlined callees "
+                    "the line table restates at the call site):", "",
+                    "| line | code | raylab inst | ncu inst | ncu source-page row | "
+                    "raylab divergent | ncu divergent |", "|---|---|---|---|---|---|---|"]
         for loc in busiest:
             a, b = ours.get(loc, {}), theirs.get(loc, {})
+            row = inclusive.get(loc, (None, None))[1]
             details.append(f"| {_cell(_loc_text(loc))} | {_cell(code.get(loc, '')[:60])} | "
                            f"{_fmt(a.get(INST, 0.0))} | {_fmt(b.get(INST, 0.0))} | "
+                           f"{'-' if row is None else _fmt(row)} | "
                            f"{_fmt(a.get(DIVERGENT, 0.0))} | {_fmt(b.get(DIVERGENT, 0.0))} |")
         details.append("")
+    called = sorted(((loc, r, n) for loc, (r, n) in inclusive.items()
+                     if n != theirs.get(loc, {}).get(INST, 0.0)),
+                    key=lambda d: (-(d[2] - theirs.get(d[0], {}).get(INST, 0.0)),
+                                   str(d[0][0]), d[0][1]))[:10]
+    if called:
+        details += ["The lines whose source-page row counts the most instructions of inlined "
+                    "callees besides their own (a line with no instruction of its own has 0 in "
+                    "the first two columns); comparing those rows with raylab's lines is what "
+                    "failed before:", "",
+                    "| line | code | raylab, the line's own PCs | ncu, the same PCs | ncu's "
+                    "source-page row | raylab, summed over the PCs ncu lists there |",
+                    "|---|---|---|---|---|---|"]
+        for loc, r, n in called:
+            details.append(f"| {_cell(_loc_text(loc))} | {_cell(code.get(loc, '')[:60])} | "
+                           f"{_fmt(ours.get(loc, {}).get(INST, 0.0))} | "
+                           f"{_fmt(theirs.get(loc, {}).get(INST, 0.0))} | {_fmt(n)} | "
+                           f"{_fmt(r)} |")
+        details.append("")
 
-    # PC sampling: the top five lines and their shares.
+    # PC sampling: the top five lines and their shares, both tools' samples on raylab's lines.
     r_samples = {loc: e["samples"] for loc, e in ours.items()}
     n_samples = {loc: e["samples"] for loc, e in theirs.items()}
     r_total, n_total = sum(r_samples.values()), sum(n_samples.values())
@@ -580,8 +800,10 @@ def compare_kernel(rk, launches, sass_launches, ncu_name, path, min_samples, ray
                         f"{'pass' if worst <= SHARE_TOLERANCE_PTS else 'FAIL'} "
                         f"(max {worst:.2f} pt)")
     details += [f"PC samples on lines: raylab {_fmt(r_total)} (plus {_fmt(unattributed)} "
-                f"unattributed), ncu {_fmt(n_total)}. Shares are of each tool's samples on "
-                f"lines; tolerance {SHARE_TOLERANCE_PTS:g} points.", "",
+                f"unattributed), ncu {_fmt(n_total)} (plus {_fmt(ncu_no_line['samples'])} on "
+                f"PCs raylab has on no line), ncu's per-instruction samples grouped by raylab's "
+                f"line of each PC. Shares are of each tool's samples on lines; tolerance "
+                f"{SHARE_TOLERANCE_PTS:g} points.", "",
                 "| ncu rank | line | code | ncu samples | ncu share | raylab samples | "
                 "raylab share | difference | raylab rank |",
                 "|---|---|---|---|---|---|---|---|---|"]
@@ -598,8 +820,10 @@ def compare_kernel(rk, launches, sass_launches, ncu_name, path, min_samples, ray
     return {"checks": checks, "details": details}
 
 
-CHECKS = (("kernels", "kernels"), (INST, "instructions executed, per line"),
+CHECKS = (("kernels", "kernels"), ("pc", "instructions executed, per PC"),
+          (INST, "instructions executed, per line"),
           (DIVERGENT, "divergent branch targets, per line"),
+          ("page", "ncu's source page, per line at ncu's level"),
           ("top", f"top {TOP_N} sampled lines"),
           ("shares", f"sample shares (±{SHARE_TOLERANCE_PTS:g} pt)"))
 
@@ -693,7 +917,7 @@ def compare_variant(work, variant, min_samples=MIN_SAMPLES):
             their_sass = [launch for launch in sass_launches
                           if launch.function == sass_mapping[rk["name"]]]
         result = compare_kernel(rk, mine, their_sass, mapping[rk["name"]], cpath, min_samples,
-                                doc)
+                                doc, rpath)
         per_kernel.append((rk["name"], result))
         details += [f"### kernel {rk['name']}", ""]
         details += [f"- {title}: {result['checks'][key][1]}" for key, title in CHECKS
@@ -748,15 +972,29 @@ def build_report(work, variants, header, min_samples=MIN_SAMPLES):
         out += ["Failed:", "", *[f"- {_cell(f)}" for f in failures], ""]
     if header:
         out += [header, ""]
-    out += [f"Checks, per kernel: instructions executed and divergent branch targets equal on "
-            f"every source line (ncu's \"Instructions Executed\" and \"Divergent Branches\" "
-            f"against raylab's smsp__sass_inst_executed and "
-            f"smsp__sass_branch_targets_threads_divergent, and the kernel totals over all PCs "
-            f"against ncu's SASS view); the {TOP_N} lines with the most PC samples the same set "
-            f"(ncu's \"Warp Stall Sampling (All Samples)\"), each line's share within "
-            f"{SHARE_TOLERANCE_PTS:g} points; kernels with fewer than {min_samples} samples are "
-            f"not judged on sampling. Files are matched by path suffix; each inlined instruction "
-            f"counts once, on its innermost line.", "", *details]
+    out += [f"Checks, per kernel. Instructions executed PC by PC: raylab's pc_inst_executed "
+            f"and pc_thread_inst_executed against ncu's SASS view (\"Instructions Executed\", "
+            f"\"Thread Instructions Executed\") at the same offset in the function, exactly, and "
+            f"the kernel total over all PCs. Per line, both tools' counts grouped by the same "
+            f"mapping of PCs to lines, raylab's (each PC on its innermost line, as "
+            f"cuptiGetSassToSourceCorrelation gives it): instructions executed and divergent "
+            f"branch targets (ncu's \"Divergent Branches\" per instruction) exactly, the "
+            f"{TOP_N} lines with the most PC samples (ncu's \"Warp Stall Sampling (All "
+            f"Samples)\" per instruction) the same set, each line's share within "
+            f"{SHARE_TOLERANCE_PTS:g} points; kernels with fewer than {min_samples} samples "
+            f"are not judged on sampling. ncu's source page at ncu's own level: ncu lists an "
+            f"instruction under every line the line table states at its address (the "
+            f"innermost, and for inlined code the call sites restated there), so raylab's line "
+            f"of each PC must be among them, and each of ncu's CUDA-line rows must equal "
+            f"raylab's per-PC instructions summed over the PCs ncu lists under it. Files are "
+            f"matched by path suffix.", "", *details]
+    commands = os.path.join(work, "commands.txt")
+    if os.path.exists(commands):
+        with open(commands, errors="replace") as f:
+            text = f.read().strip()
+        if text:
+            out += ["## Commands", "", "As the run recorded them (`commands.txt` beside its "
+                    "files):", "", "```", text, "```", ""]
     return "\n".join(out) + "\n", failures, errors
 
 
@@ -827,9 +1065,27 @@ def check_launches(all_path, frame_path, skip, count):
                        f"{count}), but those launches are {every[skip:skip + count]}")
 
 
+DEFAULT_ORDER = ("cuda-fixed", "cuda-iterative", "cuda-bvh")  # the script's VARIANTS
+
+
+def recorded_variants(work):
+    """The variants with files in WORK (a raylab profile or the script's error note), in the
+    script's order, then by name."""
+    try:
+        names = os.listdir(work)
+    except OSError:
+        return []
+    found = {n.rsplit(".", 2)[0] for n in names if n.endswith(".raylab.json")} | \
+        {n[:-len(".error")] for n in names if n.endswith(".error")}
+    return sorted(found, key=lambda v: (DEFAULT_ORDER.index(v) if v in DEFAULT_ORDER else
+                                        len(DEFAULT_ORDER), v))
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--work", help="directory with the runs' files")
+    ap.add_argument("--work", "--from", dest="work", metavar="DIR",
+                    help="directory with the runs' files (scripts/validate-source.sh's "
+                         "source-validation/, or a copy of it: the comparison runs offline)")
     ap.add_argument("--report", help="Markdown file to write (default: stdout)")
     ap.add_argument("--header", default="", help="a paragraph naming the GPU, scene and tools")
     ap.add_argument("--min-samples", type=int, default=MIN_SAMPLES)
@@ -837,7 +1093,9 @@ def main(argv=None):
     ap.add_argument("--launch-skip", metavar="RAW_CSV")
     ap.add_argument("--count-launches", metavar="RAW_CSV")
     ap.add_argument("--check-launches", nargs=4, metavar=("RAW_CSV", "FRAME_CSV", "SKIP", "COUNT"))
-    ap.add_argument("variants", nargs="*")
+    ap.add_argument("variants", nargs="*",
+                    help="variants to compare (default: every VARIANT.raylab.json or "
+                         "VARIANT.error in DIR)")
     args = ap.parse_args(argv)
     try:
         if args.sampling_interval:
@@ -857,10 +1115,14 @@ def main(argv=None):
     except (BadInput, OSError) as e:
         print(f"validate-source: {e}", file=sys.stderr)
         return 2
-    if not args.work or not args.variants:
-        ap.error("--work and at least one variant are required")
-    text, failures, errors = build_report(args.work, args.variants, args.header,
-                                          args.min_samples)
+    if not args.work:
+        ap.error("--work DIR (or --from DIR) is required")
+    variants = args.variants or recorded_variants(args.work)
+    if not variants:
+        print(f"validate-source: {args.work}: no VARIANT.raylab.json or VARIANT.error there",
+              file=sys.stderr)
+        return 2
+    text, failures, errors = build_report(args.work, variants, args.header, args.min_samples)
     if args.report:
         with open(args.report, "w") as f:
             f.write(text)

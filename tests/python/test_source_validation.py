@@ -1,9 +1,11 @@
 """profiling/validation/source_validation.py, the report of scripts/validate-source.sh: ncu's
-source page (cuda,sass CSV) is read as ncu prints it, an inlined instruction counts once on its
-innermost line, and the checks pass or fail as the script promises: every line's instructions
+pages (the cuda,sass source page and the SASS view) are read as ncu prints them, instructions
+are compared PC by PC and, per line, grouped by raylab's line of each PC on both sides, ncu's
+source-page rows (which add the inlined callees listed under a call site) at ncu's own level,
+and the checks pass or fail as the script promises: every PC's and every line's instructions
 and divergent branch targets exactly equal, the same five most-sampled lines, shares within 5
 points, exit 2 naming what is wrong with the input. Fixtures: data/source_validation/
-(make_fixtures.py writes them)."""
+(make_fixtures.py writes them); the recorded H100 run is test_source_validation_h100.py's."""
 
 import copy
 import csv
@@ -76,8 +78,13 @@ def test_equal_data_passes(tmp_path):
     assert report.startswith("# Source-level validation")
     assert "**Verdict: PASS**" in report.splitlines()[2]
     assert all(c.startswith("pass") for c in verdict_row(report)), verdict_row(report)
-    assert cell(report, sv.INST) == "pass (7 lines and the kernel total, 200,000 in all)"
-    assert cell(report, sv.DIVERGENT) == "pass (2 lines and the kernel total, 127 in all)"
+    assert cell(report, "pc") == ("pass (11 PCs, warp and thread instructions, and the kernel "
+                                  "total, 200,000 in all; 1 more on no raylab line, 1,000 "
+                                  "executed, raylab's unattributed)")
+    assert cell(report, sv.INST) == "pass (7 lines, 199,000 in all)"
+    assert cell(report, sv.DIVERGENT) == "pass (2 lines, 127 in all)"
+    assert cell(report, "page") == ("pass (9 line rows; every PC under raylab's line, 6 also "
+                                    "under call-site lines)")
 
 
 def test_the_fixture_files_are_what_the_generator_writes(tmp_path):
@@ -93,13 +100,16 @@ def test_the_fixture_files_are_what_the_generator_writes(tmp_path):
 
 
 def test_one_line_off_by_one_instruction_fails_and_names_that_line(tmp_path):
+    """raylab's line counter off its own PCs' counts: the per-line check fails, the per-PC
+    one still passes (the per-PC arrays are untouched)."""
     doc = raylab()
     line_of(doc, INTERSECT, 42)["counters"][sv.INST] += 1
     status, report = run(tmp_path, doc)
     assert status == 1
-    assert cell(report, sv.INST) == ("FAIL (1 differ, of 7 lines and the kernel total; first "
+    assert cell(report, sv.INST) == ("FAIL (1 differ, of 7 lines; first "
                                      "renderers/core/intersect.h:42)")
     assert cell(report, sv.DIVERGENT).startswith("pass")
+    assert cell(report, "pc").startswith("pass")
     assert "| renderers/core/intersect.h:42 | const float disc = b * b - c; | 100,001 | " \
            "100,000 | 1 |" in report
     assert "**Verdict: FAIL**" in report
@@ -114,15 +124,33 @@ def test_a_divergent_branch_target_off_fails_and_names_that_line(tmp_path):
     assert cell(report, sv.INST).startswith("pass")
 
 
+def test_one_pc_off_fails_per_pc_and_on_ncus_source_page(tmp_path):
+    """One PC's count in raylab's per-PC array: the per-PC check names it, and ncu's source-page
+    rows that list it (the innermost line and both call sites above it) no longer add up."""
+    doc = raylab()
+    line = line_of(doc, INTERSECT, 42)
+    line["pc_inst_executed"][line["pc_offsets"].index(0x40)] += 1
+    status, report = run(tmp_path, doc)
+    assert status == 1
+    assert cell(report, "pc").startswith("FAIL (1 differ, of 11 PCs")
+    assert cell(report, "pc").endswith("first PC 0x40)")
+    assert "| 0x40 | FFMA R5, R6, R6, -R7 | renderers/core/intersect.h:42 | instructions | " \
+           "50,001 | 50,000 |" in report
+    assert cell(report, "page") == ("FAIL (3 of 9 line rows differ; first "
+                                    "renderers/core/intersect.h:42)")
+    assert cell(report, sv.INST).startswith("pass")  # the line counter itself agrees
+
+
 def test_a_kernel_total_off_fails_even_when_every_line_agrees(tmp_path):
     """PCs without line information count in the kernel's total against ncu's SASS view."""
     doc = raylab()
     doc["kernels"][0]["totals"][sv.INST] += 5
     status, report = run(tmp_path, doc)
     assert status == 1
-    assert cell(report, sv.INST) == ("FAIL (1 differ, of 7 lines and the kernel total; first "
-                                     "kernel total over all PCs)")
-    assert "| kernel total over all PCs |  | 200,005 | 200,000 | 5 |" in report
+    assert cell(report, "pc").endswith("first kernel total over all PCs)")
+    assert cell(report, sv.INST).startswith("pass")
+    assert "|  | kernel total over all PCs | (no line) | instructions | 200,005 | 200,000 |" \
+        in report
     # Without the SASS view there is no total to compare.
     status, report = run(tmp_path, doc, sass=False)
     assert status == 0, report
@@ -219,26 +247,47 @@ def test_few_samples_are_not_judged(tmp_path):
     assert cell(report, "top").startswith("n/a")
 
 
-def test_an_inlined_instruction_counts_once_on_its_innermost_line():
+def test_an_inlined_instruction_is_on_raylabs_line_and_ncus_rows_add_its_call_sites():
+    """ncu lists an inlined instruction under several lines; per line both tools' PCs go on
+    raylab's line, and ncu's rows, which add the callees, are checked at ncu's own level."""
     launches = sv.parse_ncu_source(fixture("source.csv"), "source.csv")
     assert len(launches) == 1
     # ncu lists the FFMA of intersect.h:42 under that line and both call sites above it.
     ffma = launches[0].sass["0x7f3a2c6e0a40"]
     assert [line for _, line in ffma["locs"]] == [30, 42, 88]
-    files = [x["file"] for x in raylab()["kernels"][0]["lines"]]
-    ours = {(x["file"], x["line"]) for x in raylab()["kernels"][0]["lines"]}
-    per_line, stats = sv.attribute(launches, lambda f: sv.match_file(f, files, "x"), ours)
-    assert per_line[(INTERSECT, 42)][sv.INST] == 100000
-    assert per_line[(KERNEL_FILE, 30)][sv.INST] == 1000  # its own MOV only
-    assert per_line[(TRACER, 88)][sv.INST] == 4000
-    assert per_line[(RNG, 17)][sv.INST] == 40000
-    assert (TRACER, 95) not in per_line  # a call site without instructions of its own
-    # tracer.h:95 has no instruction of its own, so the address sets cannot tell it from
-    # rng.h:17; raylab's lines can.
-    assert stats == {"instructions": 11, "several": 6, "structure": 4, "raylab": 2, "order": 0}
-    # ncu's own line rows include the inlined callees.
+    assert ffma["text"] == "FFMA R5, R6, R6, -R7"
+    rk = raylab()["kernels"][0]
+    files = [x["file"] for x in rk["lines"]]
+    ours = sv.raylab_pcs(rk, "r.json")
+    assert ours[0x40]["loc"] == (INTERSECT, 42)
+    page = sv.source_page_check(launches, [sv.launch_base(launches[0])], ours,
+                                lambda f: sv.match_file(f, files, "x"))
+    assert page["missing"] == [] and page["rows"] == []
+    assert page["several"] == 6 and page["pcs"] == 11 and page["compared"] == 9
+    # cuda_fixed.cu:30's row: its own MOV and everything inlined under it; tracer.h:95 has
+    # no instruction of its own, only rng.h:17's.
+    assert page["inclusive"][(KERNEL_FILE, 30)] == (195000, 195000)
+    assert page["inclusive"][(TRACER, 95)] == (40000, 40000)
+    assert (TRACER, 95) not in {(x["file"], x["line"]) for x in rk["lines"]}
     assert launches[0].line_rows[("/work/main/renderers/cuda/cuda_fixed.cu", 30)]["values"][
         sv.INST] == 195000
+
+
+def test_a_pc_that_ncu_lists_off_raylabs_line_fails_the_source_page_check(tmp_path):
+    """raylab's PC-to-line mapping against ncu's: move the FFMA to a line ncu does not list it
+    under (the per-line counts are moved with it, so only the mapping is wrong)."""
+    doc = raylab()
+    src, dst = line_of(doc, INTERSECT, 42), line_of(doc, INTERSECT, 47)
+    i = src["pc_offsets"].index(0x40)
+    for key in ("pc_offsets", "pc_inst_executed", "pc_thread_inst_executed"):
+        dst[key].append(src[key].pop(i))
+    dst["counters"][sv.INST] += 50000
+    src["counters"][sv.INST] -= 50000
+    status, report = run(tmp_path, doc)
+    assert status == 1
+    assert cell(report, "pc").startswith("pass")
+    assert cell(report, "page").startswith("FAIL (1 PC(s) not under raylab's line on ncu's "
+                                           "page; first PC 0x40 on renderers/core/intersect.h:47")
 
 
 def test_a_table_with_a_file_column_reads_the_same(tmp_path):
@@ -269,7 +318,10 @@ def twice(doc):
     for line in k["lines"]:
         line["counters"] = {c: 2 * v for c, v in line["counters"].items()}
         line["samples"] *= 2
+        line["pc_inst_executed"] = [2 * v for v in line["pc_inst_executed"]]
+        line["pc_thread_inst_executed"] = [2 * v for v in line["pc_thread_inst_executed"]]
     k["totals"] = {c: 2 * v for c, v in k["totals"].items()}
+    k["unattributed"]["counters"] = {c: 2 * v for c, v in k["unattributed"]["counters"].items()}
     return doc
 
 

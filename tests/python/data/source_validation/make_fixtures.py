@@ -11,8 +11,9 @@ first), as ncu's source page and raylab's source profile would show the same fra
   cuda-fixed.sass.csv     ncu ... --print-source sass: a "Kernel Name" row, the header, every
                           instruction (also the one without line information)
   cuda-fixed.raylab.json  raylab profile --source --json (docs/results-schema.md): each
-                          instruction on its innermost line, the one without a line under
-                          "unattributed"
+                          instruction on its innermost line (with its offset and counts in the
+                          line's pc_offsets, pc_inst_executed, pc_thread_inst_executed), the
+                          one without a line under "unattributed"
 
 Files as ncu prints them: absolute, one through ../, one as a basename. PC samples: 10000 on
 lines, so shares are samples / 100 percent: intersect.h:42 30%, intersect.h:47 20%, rng.h:17
@@ -162,6 +163,8 @@ def raylab_json():
         lines.append({
             "file": loc[0], "line": loc[1], "code": CODE[loc], "pcs": len(own),
             "counters": counters,
+            "pc_offsets": [r[0] for r in own], "pc_inst_executed": [r[2] for r in own],
+            "pc_thread_inst_executed": [r[3] for r in own],
             "derived": {"inst_share": inst / total_inst, "threads_per_inst": threads / inst,
                         "pred_on_threads_per_inst": threads / inst,
                         "divergent_branch_targets": divergent,
