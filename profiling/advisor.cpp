@@ -8,6 +8,8 @@
 #include <stdexcept>
 #include <tuple>
 
+#include "profiling/sass_listing.h"
+
 namespace raylab {
 namespace {
 
@@ -77,8 +79,16 @@ uint64_t stall(const LineProfile& l, const std::string& reason) {
 double ratio(double num, double den) {
   return den > 0 ? num / den : 0;
 }
+// fp64 thread instructions and conversions of a line: CUPTI's counters where the chip offers
+// them, else those read off the SASS listing (sass_listing.h; GH100 offers none).
 uint64_t fp64_ops(const LineProfile& l) {
-  return count(l.counters, kDadd) + count(l.counters, kDmul) + count(l.counters, kDfma);
+  if (l.counters.count(kDfma))
+    return count(l.counters, kDadd) + count(l.counters, kDmul) + count(l.counters, kDfma);
+  return count(l.counters, kListingFp64);
+}
+uint64_t conversions(const LineProfile& l) {
+  return l.counters.count(kConversion) ? count(l.counters, kConversion)
+                                       : count(l.counters, kListingConversion);
 }
 uint64_t thread_inst(const LineProfile& l) {
   const uint64_t p = count(l.counters, kPredOn);
@@ -164,16 +174,17 @@ std::vector<std::vector<size_t>> adjacent_groups(const KernelSourceProfile& k,
 
 void fp64_leftovers(const KernelSourceProfile& k, std::vector<Candidate>& out,
                     std::map<std::string, std::string>& not_evaluated) {
-  if (!has(k, kDadd) || !has(k, kDmul) || !has(k, kDfma)) {
+  if ((!has(k, kDadd) || !has(k, kDmul) || !has(k, kDfma)) && !has(k, kListingFp64)) {
     not_evaluated["fp64-leftovers"] =
-        "the profile lacks the fp64 counters (" + std::string(kDfma) + " and its add and mul)";
+        "the profile lacks the fp64 counters (" + std::string(kDfma) + " and its add and mul, or " +
+        kListingFp64 + " from the SASS listing: raylab advise --sass BINARY, with cuobjdump)";
     return;
   }
-  uint64_t fp64 = 0, threads = 0, conversions = 0;
+  uint64_t fp64 = 0, threads = 0, converted = 0;
   for (const LineProfile& l : k.lines) {
     fp64 += fp64_ops(l);
     threads += thread_inst(l);
-    if (fp64_ops(l)) conversions += count(l.counters, kConversion);
+    if (fp64_ops(l)) converted += conversions(l);
   }
   const double share = ratio(double(fp64), double(threads));
   if (fp64 == 0 || share >= kFp64LeftoverShare) return;
@@ -187,20 +198,19 @@ void fp64_leftovers(const KernelSourceProfile& k, std::vector<Candidate>& out,
     if (!d) continue;
     const double t = double(thread_inst(l));
     const double fd = std::min(1.0, ratio(double(d), t));
-    const double fc = std::min(1.0, ratio(double(count(l.counters, kConversion)), t));
+    const double fc = std::min(1.0, ratio(double(conversions(l)), t));
     // fp64 issues at half the fp32 rate on GH100 and waits about twice as long on a result:
     // fp32 halves the pipe's throttling and the dependency waits; the conversions go.
     c.claims.push_back({i, "math_pipe_throttle", std::min(1.0, fd + fc)});
     c.claims.push_back({i, "wait", std::min(1.0, 0.5 * fd + fc)});
     if (fc > 0) c.claims.push_back({i, "selected", fc});
-    c.finding.lines.push_back(finding_line(l, {{"fp64_thread_inst", d},
-                                               {"conversions", count(l.counters, kConversion)},
-                                               {"fp64_share_of_line", fd}}));
+    c.finding.lines.push_back(finding_line(
+        l, {{"fp64_thread_inst", d}, {"conversions", conversions(l)}, {"fp64_share_of_line", fd}}));
   }
   add_lines_sorted(c.finding);
   c.finding.evidence = {{"fp64_thread_inst", fp64},
                         {"share_of_thread_inst", share},
-                        {"conversions_on_fp64_lines", conversions},
+                        {"conversions_on_fp64_lines", converted},
                         {"lines", c.finding.lines.size()}};
   c.finding.model =
       "per line: fp64 share of its thread instructions x (math_pipe_throttle + 1/2 wait) + "
@@ -540,6 +550,7 @@ nlohmann::json finding_json(const Finding& f, size_t rank) {
             {"removed_samples", f.removed_samples},
             {"bound", f.bound},
             {"model", f.model}}},
+          {"minor", f.minor},
           {"advice", cause.advice}};
 }
 
@@ -569,11 +580,12 @@ KernelAdvice advise_kernel(const KernelSourceProfile& k, const nlohmann::json& l
   });
   for (Candidate& c : cs) {
     // Evidence without the time to match (an uncoalesced line its warps seldom wait on), or
-    // whose samples a higher-ranked finding already claimed, is counted, not listed: it would
-    // bury the findings worth fixing.
+    // whose samples a higher-ranked finding already claimed, is ranked last and marked minor,
+    // so it never buries the findings worth fixing but still says what the tool saw (on an
+    // H100 the paper's fp64 leftovers are such a finding: 0.04% of the thread instructions).
     if (c.finding.gain && *c.finding.gain < kMinorGain) {
+      c.finding.minor = true;
       ++out.minor_findings;
-      continue;
     }
     out.findings.push_back(std::move(c.finding));
   }
@@ -652,8 +664,13 @@ std::string format_findings(const KernelAdvice& k, size_t top) {
   std::snprintf(buf, sizeof buf, "  %-4s %-47s %9s  %-34s %s\n", "rank", "cause", "est. gain",
                 "where", "evidence");
   out += buf;
+  bool minor_heading = false;
   for (size_t i = 0; i < k.findings.size() && i < top; ++i) {
     const Finding& f = k.findings[i];
+    if (f.minor && !minor_heading) {
+      out += "  minor findings (each under 0.5% of the kernel's samples once allocated):\n";
+      minor_heading = true;
+    }
     std::string where = f.lines.empty() ? std::string("(kernel)")
                                         : f.lines[0].file + ":" + std::to_string(f.lines[0].line);
     if (where.size() > 34) where = "..." + where.substr(where.size() - 31);
@@ -670,9 +687,8 @@ std::string format_findings(const KernelAdvice& k, size_t top) {
     out += buf;
   }
   if (k.findings.empty()) out += "  (no finding)\n";
-  if (k.minor_findings)
-    out += "  and " + std::to_string(k.minor_findings) +
-           " minor findings (each under 0.5% of the kernel's samples)\n";
+  if (k.findings.size() > top)
+    out += "  and " + std::to_string(k.findings.size() - top) + " more (--top)\n";
   for (const auto& [cause, why] : k.not_evaluated)
     out += "  not evaluated: " + cause + ": " + why + "\n";
   return out;
@@ -716,8 +732,39 @@ PairCheck check_pair(const KernelAdvice& before, const KernelSourceProfile& befo
   PairCheck p;
   p.kernel_before = before.name;
   p.kernel_after = after.name;
+  // A change of occupancy is judged by the occupancy model itself, with the after kernel's
+  // occupancy in place of the limit's: the latency samples scale with occupancy_before /
+  // occupancy_after (as the bound assumes), the rest stay. It covers a limit partly lifted
+  // (cuda-fixed -> cuda-iterative: 178 -> 127 registers, 12.5% -> 25%) and a limit made worse
+  // (cuda-iterative -> cuda-shared: 25% -> 6.25%), which the fixed/introduced rule cannot.
+  auto occupancy_of = [](const nlohmann::json& launch) {
+    return launch.is_object() && launch.contains("occupancy")
+               ? launch["occupancy"].value("occupancy", 0.0)
+               : 0.0;
+  };
+  const double occ_b = occupancy_of(before.launch), occ_a = occupancy_of(after.launch);
+  double occupancy_time = 1;  // the after kernel's time over the before's, from occupancy alone
+  if (occ_b > 0 && occ_a > 0 && occ_a != occ_b && before_kernel.samples > 0) {
+    double latency = 0;
+    for (const LineProfile& l : before_kernel.lines)
+      for (const std::string& r : latency_reasons()) latency += double(stall(l, r));
+    const double share = latency / double(before_kernel.samples);
+    occupancy_time = (1 - share) + share * occ_b / occ_a;
+    p.occupancy = {{"before", occ_b},
+                   {"after", occ_a},
+                   {"latency_share", share},
+                   {"gain", 1 - occupancy_time},
+                   {"model", "(1 - latency share) + latency share x occupancy " + pct(occ_b) +
+                                 " / " + pct(occ_a) + ": the latency samples (" + pct(share) +
+                                 " of the kernel's) scale with the occupancy"}};
+  }
+  const bool occupancy_changed = occupancy_time != 1;
   for (const Finding& f : before.findings) {
     const bool fixed = evidence_in(f, after, after_kernel) < kFixedBelow * f.evidence_amount;
+    if (occupancy_changed && f.cause == "occupancy-limit") {
+      p.findings.emplace_back(f, fixed);
+      continue;  // counted by the occupancy model
+    }
     if (fixed && f.gain) {
       p.fixed_gain += *f.gain;
       p.includes_bounds = p.includes_bounds || f.bound;
@@ -726,13 +773,15 @@ PairCheck check_pair(const KernelAdvice& before, const KernelSourceProfile& befo
   }
   for (const Finding& g : after.findings) {
     if (evidence_in(g, before, before_kernel) >= kFixedBelow * g.evidence_amount) continue;
+    if (occupancy_changed && g.cause == "occupancy-limit") continue;
     if (g.gain) {
       p.introduced_cost += *g.gain;
       p.includes_bounds = p.includes_bounds || g.bound;
     }
     p.introduced.push_back(g);
   }
-  p.predicted_gain = 1 - (1 - p.fixed_gain) / (1 - std::min(p.introduced_cost, 0.99));
+  p.predicted_gain =
+      1 - (1 - p.fixed_gain) * occupancy_time / (1 - std::min(p.introduced_cost, 0.99));
   return p;
 }
 
@@ -754,6 +803,7 @@ nlohmann::json to_json(const PairCheck& p) {
                       {"fixed_gain", p.fixed_gain},
                       {"introduced_cost", p.introduced_cost},
                       {"includes_bounds", p.includes_bounds},
+                      {"occupancy_change", p.occupancy},
                       {"predicted_gain", p.predicted_gain},
                       {"before_ms", opt(p.before_ms)},
                       {"after_ms", opt(p.after_ms)},
@@ -773,6 +823,10 @@ std::string format_pair(const PairCheck& p) {
     out += ", measured " + pct(*p.measured_gain) + " (" + fmt("%.3g", *p.before_ms) + " ms -> " +
            fmt("%.3g", *p.after_ms) + " ms)";
   out += "\n";
+  if (!p.occupancy.is_null())
+    out += "  occupancy  " + pct(p.occupancy["before"].get<double>()) + " -> " +
+           pct(p.occupancy["after"].get<double>()) + ": " + pct(p.occupancy["gain"].get<double>()) +
+           " (" + p.occupancy["model"].get<std::string>() + ")\n";
   for (const auto& [f, fixed] : p.findings)
     if (fixed)
       out += "  fixed      " + std::string(cause_of(f.cause).title) + ": " +

@@ -47,15 +47,16 @@ struct Finding {
   bool bound = false;          // the estimate is an upper bound (a perfect fix), not a typical one
   std::string model;           // the estimate written out, with this finding's numbers
   double evidence_amount = 0;  // what "fixed" is judged on (check_pair), in the cause's unit
+  bool minor = false;          // its gain under kMinorGain once allocated: ranked after the others
 };
 
 struct KernelAdvice {
   std::string name, function;
   uint64_t samples = 0;
   nlohmann::json launch;          // the profile's launch record (null where it has none)
-  std::vector<Finding> findings;  // ranked
+  std::vector<Finding> findings;  // ranked, the minor ones last
   std::map<std::string, std::string> not_evaluated;  // cause -> the counter or record missing
-  size_t minor_findings = 0;  // fired, but each under 0.5% of the samples once allocated
+  size_t minor_findings = 0;  // of them, each under 0.5% of the samples once allocated
 };
 
 // Every kernel of a source-profile document, heaviest first, each with its ranked findings.
@@ -92,7 +93,10 @@ struct PairCheck {
   std::vector<Finding> introduced;                 // after's that before lacked
   double fixed_gain = 0, introduced_cost = 0;
   bool includes_bounds = false;  // a bound's estimate is in one of the sums
-  double predicted_gain = 0;     // 1 - (1 - fixed_gain) / (1 - introduced_cost)
+  // Where the occupancy differs: before, after, the latency share, the gain it gives and the
+  // model written out (null otherwise); its factor replaces the occupancy findings.
+  nlohmann::json occupancy;
+  double predicted_gain = 0;  // 1 - (1 - fixed_gain) x occupancy time / (1 - introduced_cost)
   std::optional<double> before_ms, after_ms, measured_gain;  // measured: 1 - after/before
 };
 PairCheck check_pair(const KernelAdvice& before, const KernelSourceProfile& before_kernel,

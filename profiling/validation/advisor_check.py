@@ -3,7 +3,8 @@
 predicted gain against the measured one, and the paper's three fixes among cuda-baseline's top
 findings, on the right lines. Writes the Markdown record and exits 1 when a check fails.
 
-  profiling/validation/advisor_check.py DIR [--raylab BIN] [-o advisor-<gpu>-<commit>.md]
+  profiling/validation/advisor_check.py DIR [--raylab BIN] [--sass LISTING|BINARY]
+                                            [-o advisor-<gpu>-<commit>.md]
 
 DIR holds the source profiles `source-<variant>.json` of cuda-baseline, cuda-fixed,
 cuda-iterative, cuda-shared, cuda-bvh and cuda-bvh-general (scripts/device-session.sh steps
@@ -31,6 +32,10 @@ RATIO_RANGE = (0.7, 1.4)
 # within the timing noise (cuda-fixed against cuda-baseline: 0.3% on an H100) is judged by the
 # noise, not by a ratio of two numbers near zero.
 NOISE_SIGMAS = 2.0
+# Gains this small are no gain to resolve: a prediction and a measurement both within it of zero
+# agree (cuda-fixed against cuda-baseline on an H100: predicted 0.0%, measured -0.7%), where a
+# ratio of two numbers near zero would say nothing.
+NO_GAIN = 0.01
 TOP = 5
 # The paper's three fixes and where cuda-baseline has them (docs/paper-scenes.md): the fp64
 # leftovers on the lines whose fp64 cuda-fixed removed, the framebuffer's read-modify-write in
@@ -53,7 +58,9 @@ def profile_path(folder: str, variant: str) -> str:
     raise InputError(f"{folder}: no source profile of {variant} ({' or '.join(names)})")
 
 
-def advise(raylab: str, args: list[str]) -> dict:
+def advise(raylab: str, args: list[str], sass: str | None = None) -> dict:
+    if sass:
+        args = [*args, "--sass", sass]
     with tempfile.TemporaryDirectory() as tmp:
         out = os.path.join(tmp, "advice.json")
         p = subprocess.run([raylab, "advise", *args, "--top", "20", "--json", out],
@@ -76,7 +83,9 @@ def fp64_lines_fixed(baseline: dict, fixed: dict) -> tuple[bool, str]:
         return False, "no fp64 finding"
     dfma = ("smsp__sass_thread_inst_executed_op_dadd_pred_on",
             "smsp__sass_thread_inst_executed_op_dmul_pred_on",
-            "smsp__sass_thread_inst_executed_op_dfma_pred_on")
+            "smsp__sass_thread_inst_executed_op_dfma_pred_on",
+            # read off the SASS listing where the chip counts no fp64 (raylab advise --sass)
+            "raylab__sass_thread_inst_executed_op_fp64")
     fixed_fp64 = {(ln["file"], ln["line"]): sum(ln["counters"].get(c, 0) for c in dfma)
                   for ln in fixed["kernels"][0]["lines"]}
     wrong = [ln for ln in f["lines"] if fixed_fp64.get((ln["file"], ln["line"]), 0) > 0]
@@ -100,9 +109,12 @@ def gain_uncertainty(results: dict, before: str, after: str) -> float:
 
 
 def judged(predicted: float, measured: float | None, u: float) -> bool:
-    """Within RATIO_RANGE of the measured gain, the band widened by NOISE_SIGMAS x u."""
+    """Within RATIO_RANGE of the measured gain, the band widened by NOISE_SIGMAS x u; or both
+    within NO_GAIN of zero."""
     if measured is None:
         return False
+    if abs(predicted) <= NO_GAIN and abs(measured) <= NO_GAIN:
+        return True
     lo, hi = sorted((RATIO_RANGE[0] * measured, RATIO_RANGE[1] * measured))
     return lo - NOISE_SIGMAS * u <= predicted <= hi + NOISE_SIGMAS * u
 
@@ -112,16 +124,24 @@ def run(argv: list[str]) -> int:
     ap.add_argument("folder")
     ap.add_argument("--raylab", default=os.environ.get("RAYLAB_BIN", "raylab"))
     ap.add_argument("-o", "--output")
+    ap.add_argument("--sass", help="the kernels' SASS (a cuobjdump -sass listing or the raylab "
+                    "binary the profiles were taken with): fp64 counters where the chip has none")
     a = ap.parse_args(argv)
     try:
         times = os.path.join(a.folder, "advisor-pairs.json")
         if not os.path.isfile(times):
             raise InputError(f"{a.folder}: no advisor-pairs.json")
         pairs = [advise(a.raylab, [profile_path(a.folder, b), "--fixed-by",
-                                   profile_path(a.folder, f), "--times", times])
+                                   profile_path(a.folder, f), "--times", times], a.sass)
                  for b, f in PAIRS]
-        with open(profile_path(a.folder, "cuda-fixed"), encoding="utf-8") as f:
-            fixed_profile = json.load(f)
+        with tempfile.TemporaryDirectory() as tmp:
+            fixed_file = profile_path(a.folder, "cuda-fixed")
+            if a.sass:  # cuda-fixed's lines with the listing's fp64 counters
+                annotated = os.path.join(tmp, "fixed.json")
+                advise(a.raylab, [fixed_file, "--annotated-profile", annotated], a.sass)
+                fixed_file = annotated
+            with open(fixed_file, encoding="utf-8") as f:
+                fixed_profile = json.load(f)
         with open(times, encoding="utf-8") as f:
             results = json.load(f)
     except (InputError, OSError, json.JSONDecodeError) as e:
@@ -133,7 +153,8 @@ def run(argv: list[str]) -> int:
            f"Profiles and times: `{a.folder}` (the paper's workload, "
            f"{base.get('settings_summary', '?')}). Check: the predicted gain within "
            f"{RATIO_RANGE[0]} to {RATIO_RANGE[1]} of the measured one for every pair, the band "
-           f"widened by {NOISE_SIGMAS:g} standard uncertainties (u) of the measured gain; on "
+           f"widened by {NOISE_SIGMAS:g} standard uncertainties (u) of the measured gain (both "
+           f"within {100 * NO_GAIN:g}% of zero: no gain, they agree); on "
            "cuda-baseline, the paper's three fixes among the top five findings, the fp64 one on "
            "lines where cuda-fixed runs no fp64.", "",
            "| pair | fixed findings | introduced | predicted gain | measured gain | u | ratio | ok |",
@@ -145,7 +166,13 @@ def run(argv: list[str]) -> int:
         u = gain_uncertainty(results, b, f)
         ok = judged(p["predicted_gain"], p.get("measured_gain"), u)
         failed += not ok
-        fixed = "; ".join(f"{x['title']} {pct(x['estimate']['gain'])}" for x in p["fixed"]) or "none"
+        fixed = "; ".join(f"{x['title']} {pct(x['estimate']['gain'])}" for x in p["fixed"]
+                          if not (p.get("occupancy_change") and x["cause"] == "occupancy-limit"))
+        occ = p.get("occupancy_change")
+        if occ:
+            fixed = "; ".join(filter(None, [fixed, f"occupancy {pct(occ['before'])} -> "
+                                               f"{pct(occ['after'])} {pct(occ['gain'])}"]))
+        fixed = fixed or "none"
         intro = "; ".join(f"{x['title']} {pct(x['estimate']['gain'])}"
                           for x in p["introduced"]) or "none"
         out.append(f"| {f} against {b} | {fixed} | {intro} | {pct(p['predicted_gain'])}"

@@ -206,9 +206,14 @@ def test_fixed_by_names_the_fixed_cause_and_sets_the_measured_gain_beside(tmp_pa
     assert [f["cause"] for f in pair["fixed"]] == ["occupancy-limit"]
     assert pair["measured_gain"] == pytest.approx(0.2)
     assert pair["before_ms"] == 10.0 and pair["after_ms"] == 8.0
-    fixed = pair["fixed"][0]["estimate"]["gain"]
-    assert pair["fixed_gain"] == pytest.approx(fixed)
-    assert pair["predicted_gain"] == pytest.approx(1 - (1 - fixed) / (1 - pair["introduced_cost"]))
+    # The occupancy changed, so the occupancy model predicts its part (the finding's bound is
+    # not added in as well): the latency samples scale with occupancy before / after.
+    occ = pair["occupancy_change"]
+    assert occ["after"] == 1.0 and occ["before"] < 1.0
+    assert occ["gain"] == pytest.approx(occ["latency_share"] * (1 - occ["before"] / occ["after"]))
+    assert pair["fixed_gain"] == pytest.approx(0.0)
+    assert pair["predicted_gain"] == pytest.approx(
+        1 - (1 - occ["gain"]) / (1 - pair["introduced_cost"]))
     assert pair["estimate_over_measured"] == pytest.approx(pair["predicted_gain"] / 0.2)
     assert "measured 20.0%" in p.stdout and top["title"] in p.stdout
     # A results file without the second variant is bad input naming it.

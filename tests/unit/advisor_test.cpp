@@ -217,16 +217,41 @@ TEST(Advisor, OccupancyLimitedByRegistersIsABoundOnTheLatencySamples) {
             nullptr);
 }
 
-TEST(Advisor, ABoundWhoseSamplesAnotherClaimedIsCountedNotListed) {
+TEST(Advisor, ABoundWhoseSamplesAnotherClaimedIsRankedLastAsMinor) {
   // 300 long_scoreboard samples: the load-latency bound (all of them, 0.3) comes before the
-  // occupancy bound (3/4 of them, 0.225), so occupancy is left nothing and is only counted.
+  // occupancy bound (3/4 of them, 0.225), so occupancy is left nothing: listed, but last and
+  // marked minor.
   LineProfile l = plain_line(90, {{"long_scoreboard", 300}, {"selected", 100}});
   const KernelAdvice a = advise_kernel(kernel_of({l}), launch(0.25, 1.0, "registers"));
   const Finding* load = find(a, "dependent-load-latency");
   ASSERT_NE(load, nullptr);
   EXPECT_NEAR(*load->gain, 0.3, 1e-12);
-  EXPECT_EQ(find(a, "occupancy-limit"), nullptr);
+  EXPECT_FALSE(load->minor);
+  const Finding* occupancy = find(a, "occupancy-limit");
+  ASSERT_NE(occupancy, nullptr);
+  EXPECT_TRUE(occupancy->minor);
+  EXPECT_NEAR(*occupancy->gain, 0.0, 1e-12);
   EXPECT_EQ(a.minor_findings, 1u);
+  EXPECT_EQ(a.findings.back().cause, "occupancy-limit");
+  EXPECT_NE(format_findings(a, 10).find("minor findings"), std::string::npos);
+}
+
+TEST(Advisor, APairWhoseOccupancyChangedIsPredictedByTheOccupancyModel) {
+  // 600 of 1000 samples are latency (wait, long_scoreboard): doubling the occupancy halves them
+  // (gain 0.3); quartering it makes them four times as many (time 0.4 + 2.4 = 2.8, gain -1.8).
+  LineProfile l = plain_line(90, {{"wait", 400}, {"long_scoreboard", 200}, {"selected", 400}});
+  const KernelSourceProfile k = kernel_of({l});
+  const KernelAdvice before = advise_kernel(k, launch(0.125, 1.0, "registers"));
+  PairCheck up = check_pair(before, k, advise_kernel(k, launch(0.25, 1.0, "registers")), k);
+  EXPECT_NEAR(up.predicted_gain, 0.3, 1e-12);
+  EXPECT_NEAR(up.occupancy["latency_share"].get<double>(), 0.6, 1e-12);
+  PairCheck down = check_pair(before, k, advise_kernel(k, launch(0.03125, 1.0, "registers")), k);
+  EXPECT_NEAR(down.predicted_gain, -1.8, 1e-12);
+  // The same occupancy: no occupancy term.
+  PairCheck same = check_pair(before, k, before, k);
+  EXPECT_TRUE(same.occupancy.is_null());
+  EXPECT_NEAR(same.predicted_gain, 0.0, 1e-12);
+  EXPECT_NE(format_pair(up).find("occupancy  12.5% -> 25.0%"), std::string::npos);
 }
 
 TEST(Advisor, ASampleIsClaimedOnceAndEstimatesComeBeforeBounds) {
