@@ -290,8 +290,19 @@ def verdict(table: tables.Table, baseline: str | None,
         mean = {v: sum(r[v] for r in common) / len(common) for v in have} if common else {}
         if rows:
             if same:
-                text += (f" Error ({_e(label)}) is the same for every variant at each point "
-                         "(within 1%): the variants draw the same image.")
+                # The fastest variant's own error, so the first screen says at what error it
+                # is fastest, not only that the others match it.
+                own = [r[best] for r in rows if best in r]
+                if own:
+                    lo, hi = min(own), max(own)
+                    value = (units.sig(lo) if lo == hi else
+                             f"{units.sig(lo)} \u2013 {units.sig(hi)} over the points")
+                    text += (f" Error of {_e(best)} ({_e(label)}): <b>{value}</b>, the same for "
+                             "every variant at each point (within 1%): the variants draw the "
+                             "same image.")
+                else:
+                    text += (f" Error ({_e(label)}) is the same for every variant at each point "
+                             "(within 1%): the variants draw the same image.")
             elif mean:
                 most = min(mean, key=mean.get)
                 text += (f" Error ({_e(label)}, mean over the {len(common)} points all ran): "

@@ -719,3 +719,24 @@ def test_roofline_table_from_the_roofline_metrics(tmp_path):
     assert roof[0].rows[0][-1] == "L2 bandwidth (63.0%)"
     # A record without them (the fixture as it is) has no roofline table.
     assert not [t for t in tables.build_tables(load("table2.json")) if t.kind == "roofline"]
+
+
+def test_html_summary_gives_the_fastest_variants_own_error_where_all_agree(tmp_path):
+    # The demo's first screen on an H100 (73a4e0a) said every variant had the same FLIP but not
+    # what it was: the fastest variant's own error (the range over the points) is in the verdict.
+    res = load("sweeps.json")
+    table = next(t for t in tables.build_tables(res, summaries=True) if t.kind == "summary")
+    variants = list(dict.fromkeys(c.group for c in table.columns if c.group))
+    choice = tables.error_choice(table.records)
+    metric = choice[1]
+    for d in table.data:  # make every variant's error equal at each point
+        vals = [d[f"{v}.{metric}"] for v in variants if d.get(f"{v}.{metric}") is not None]
+        for v in variants:
+            if d.get(f"{v}.{metric}") is not None:
+                d[f"{v}.{metric}"] = vals[0]
+    text = html_report.verdict(table, "cpu-omp", choice)
+    best = text.split("<b>")[1].split("</b>")[0]
+    own = [d[f"{best}.{metric}"] for d in table.data if d.get(f"{best}.{metric}") is not None]
+    assert f"Error of {best}" in text and "the same for every variant" in text
+    lo = html_report.units.sig(min(own))
+    assert f"<b>{lo}" in text
