@@ -10,6 +10,8 @@
 #include <set>
 #include <sstream>
 
+#include "profiling/sass_lines.h"
+
 namespace raylab {
 namespace {
 
@@ -21,20 +23,22 @@ bool executable(const std::filesystem::path& p) {
   return !p.empty() && access(p.c_str(), X_OK) == 0;
 }
 
-std::string find_cuobjdump() {
-  if (const char* env = std::getenv("RAYLAB_CUOBJDUMP"); env && *env) return env;
+}  // namespace
+
+std::string find_cuda_tool(const char* name, const char* env_var) {
+  if (const char* env = std::getenv(env_var); env && *env) return env;
   if (const char* path = std::getenv("PATH")) {
     std::stringstream dirs(path);
     for (std::string dir; std::getline(dirs, dir, ':');)
-      if (executable(std::filesystem::path(dir) / "cuobjdump"))
-        return (std::filesystem::path(dir) / "cuobjdump").string();
+      if (executable(std::filesystem::path(dir) / name))
+        return (std::filesystem::path(dir) / name).string();
   }
 #ifdef RAYLAB_CUDA_BIN_DIR
-  if (executable(std::filesystem::path(RAYLAB_CUDA_BIN_DIR) / "cuobjdump"))
-    return (std::filesystem::path(RAYLAB_CUDA_BIN_DIR) / "cuobjdump").string();
+  if (executable(std::filesystem::path(RAYLAB_CUDA_BIN_DIR) / name))
+    return (std::filesystem::path(RAYLAB_CUDA_BIN_DIR) / name).string();
 #endif
-  if (executable("/usr/local/cuda/bin/cuobjdump")) return "/usr/local/cuda/bin/cuobjdump";
-  return "";
+  const std::filesystem::path usual = std::filesystem::path("/usr/local/cuda/bin") / name;
+  return executable(usual) ? usual.string() : "";
 }
 
 std::string shell_quoted(const std::string& s) {
@@ -43,7 +47,14 @@ std::string shell_quoted(const std::string& s) {
   return out + "'";
 }
 
-}  // namespace
+int run_capturing(const std::string& command, std::string& text) {
+  FILE* pipe = popen((command + " 2>&1").c_str(), "r");
+  if (!pipe) return -1;
+  text.clear();
+  std::array<char, 65536> buf;
+  for (size_t n; (n = std::fread(buf.data(), 1, buf.size(), pipe)) > 0;) text.append(buf.data(), n);
+  return pclose(pipe);
+}
 
 SassClass classify_sass_opcode(std::string_view opcode) {
   static const std::set<std::string_view> fp64 = {"DADD",  "DMUL", "DFMA", "DSETP",
@@ -61,7 +72,10 @@ SassListing parse_cuobjdump_sass(std::istream& in) {
   // up to its semicolon; the encoding's own lines have no instruction.
   static const std::regex instruction(R"(^\s*/\*([0-9a-fA-F]+)\*/\s+([^;]*?)\s*;)");
   static const std::regex predicate(R"(^@!?U?P[T0-9]+\s+)");
+  // cuobjdump names a function "Function : NAME"; nvdisasm opens its code with "NAME:" after
+  // its section's ".text.NAME:" (the same instructions, without encodings).
   static const std::regex function(R"(^\s*Function\s*:\s*(\S+))");
+  static const std::regex nvdisasm_function(R"(^\.text\.(\S+):\s*$)");
   SassListing listing;
   std::set<std::string> ambiguous;
   std::string current;
@@ -75,9 +89,9 @@ SassListing parse_cuobjdump_sass(std::istream& in) {
   };
   std::smatch m;
   for (std::string line; std::getline(in, line);) {
-    if (std::regex_search(line, m, function)) {
+    if (std::regex_search(line, m, function) || std::regex_search(line, m, nvdisasm_function)) {
       finish();
-      current = m[1];
+      current = canonical_function_name(m[1].str());
     } else if (line.find("code for sm_") != std::string::npos ||
                line.find("Fatbin ") != std::string::npos) {
       finish();
@@ -93,17 +107,11 @@ SassListing parse_cuobjdump_sass(std::istream& in) {
 }
 
 std::string run_cuobjdump_sass(const std::string& file, std::string& text) {
-  const std::string tool = find_cuobjdump();
+  const std::string tool = find_cuda_tool("cuobjdump", "RAYLAB_CUOBJDUMP");
   if (tool.empty())
     return "cuobjdump not found (RAYLAB_CUOBJDUMP, PATH, the CUDA toolkit's bin): the fp64 "
            "and conversion counters need the kernels' SASS";
-  const std::string command = shell_quoted(tool) + " -sass " + shell_quoted(file) + " 2>&1";
-  FILE* pipe = popen(command.c_str(), "r");
-  if (!pipe) return "cannot run " + tool;
-  text.clear();
-  std::array<char, 65536> buf;
-  for (size_t n; (n = std::fread(buf.data(), 1, buf.size(), pipe)) > 0;) text.append(buf.data(), n);
-  const int status = pclose(pipe);
+  const int status = run_capturing(shell_quoted(tool) + " -sass " + shell_quoted(file), text);
   if (status != 0) {
     const std::string tail = text.substr(text.size() > 300 ? text.size() - 300 : 0);
     return tool + " -sass " + file + " failed: " + tail;
@@ -115,7 +123,7 @@ ListingAnnotation annotate_with_listing(nlohmann::json& kernels, const SassListi
   ListingAnnotation a;
   for (nlohmann::json& k : kernels) {
     const std::string function = k.value("function", "");
-    auto code = listing.find(function);
+    auto code = listing.find(canonical_function_name(function));
     if (code == listing.end()) {
       a.not_listed.push_back(k.value("name", function));
       continue;

@@ -28,8 +28,9 @@ enum class SassClass { kOther, kFp64, kConversion };
 // The class of one instruction's opcode with its modifiers ("DFMA", "F2F.F64.F32", "DSETP.GT.AND").
 SassClass classify_sass_opcode(std::string_view opcode);
 
-// Each function's instructions by offset, as `cuobjdump -sass` prints them: function (mangled, as
-// CUPTI names it) -> offset -> opcode with modifiers (the predicate dropped). A function listed
+// Each function's instructions by offset, as `cuobjdump -sass` (or `nvdisasm`) prints them:
+// function (mangled, as CUPTI names it, in canonical_function_name's form: sass_lines.h) ->
+// offset -> opcode with modifiers (the predicate dropped). A function listed
 // twice with different code (two cubins defining one name) is left out: its PCs could be
 // either's.
 using SassListing = std::map<std::string, std::map<uint64_t, std::string>>;
@@ -38,6 +39,13 @@ SassListing parse_cuobjdump_sass(std::istream& in);
 // `cuobjdump -sass FILE` (a cubin, an object or an executable with a fatbin) into `text`; "" or
 // why it could not run. cuobjdump is RAYLAB_CUOBJDUMP, else on PATH, else the toolkit's.
 std::string run_cuobjdump_sass(const std::string& file, std::string& text);
+
+// A CUDA tool (cuobjdump, nvdisasm): `env_var` when set, else on PATH, else the toolkit's bin;
+// "" when none is found.
+std::string find_cuda_tool(const char* name, const char* env_var);
+std::string shell_quoted(const std::string& s);
+// Runs a shell command with its stderr joined to stdout, which goes into `text`; its status.
+int run_capturing(const std::string& command, std::string& text);
 
 struct ListingAnnotation {
   size_t kernels = 0;                   // annotated

@@ -6,6 +6,7 @@
 
 #include <sstream>
 
+#include "profiling/sass_lines.h"
 #include "profiling/source_profile.h"
 
 namespace raylab {
@@ -154,6 +155,59 @@ TEST(SassListing, TheKernelLevelCheckSkipsDerivedCounters) {
   EXPECT_TRUE(ok);
   ASSERT_EQ(rows.size(), 1u);
   EXPECT_EQ(rows[0]["counter"], "smsp__sass_inst_executed");
+}
+
+// nvdisasm -g as the CUDA 13 toolkit prints it: a function's code under its section's label, a
+// line comment before each run of instructions, an inlined callee's line innermost.
+constexpr const char* kNvdisasm = R"SASS(
+	.target	sm_90
+
+//--------------------- .text._ZN6raylab44_GLOBAL__N__72866393_11_cuda_bvh_cu_f77b205210kernelEv --------------------------
+	.section	.text._ZN6raylab44_GLOBAL__N__72866393_11_cuda_bvh_cu_f77b205210kernelEv,"ax",@progbits
+.text._ZN6raylab44_GLOBAL__N__72866393_11_cuda_bvh_cu_f77b205210kernelEv:
+        .type           _ZN6raylab44_GLOBAL__N__72866393_11_cuda_bvh_cu_f77b205210kernelEv,@function
+_ZN6raylab44_GLOBAL__N__72866393_11_cuda_bvh_cu_f77b205210kernelEv:
+	//## File "/tmp/wt/renderers/cuda/cuda_bvh.cu", line 84
+        /*0000*/                   LDC R1, c[0x0][0x28] ;
+	//## File "/tmp/wt/renderers/core/bvh.h", line 269
+        /*0010*/                   DADD R2, R2, R4 ;
+        /*0020*/              @!P0 BRA `(.L_x_0) ;
+.L_x_0:
+        /*0030*/                   STL [R1+0x19c], R0                       (*"SpillRefill"*);
+	//## File "/tmp/wt/renderers/cuda/cuda_bvh.cu", line 84
+        /*0040*/                   EXIT ;
+)SASS";
+
+TEST(SassLines, CountsEachFunctionsInstructionsPerLineAsNvdisasmPlacesThem) {
+  std::istringstream in(kNvdisasm);
+  const SassLineCounts c = parse_sass_line_info(in);
+  // Another build of the same source names the function with another hash.
+  const std::string profiled = "_ZN6raylab44_GLOBAL__N__d32385f6_11_cuda_bvh_cu_f77b205210kernelEv";
+  ASSERT_EQ(c.size(), 1u);
+  EXPECT_EQ(c.begin()->first, canonical_function_name(profiled));
+  EXPECT_EQ(line_instructions(c, profiled, "renderers/core/bvh.h", 269), 3u);
+  EXPECT_EQ(line_instructions(c, profiled, "renderers/cuda/cuda_bvh.cu", 84), 2u);
+  EXPECT_EQ(line_instructions(c, profiled, "renderers/core/bvh.h", 270), 0u);
+  // A suffix only at a '/': "h/bvh.h" is not "renderers/core/bvh.h"'s file.
+  EXPECT_EQ(line_instructions(c, profiled, "vh.h", 269), 0u);
+  EXPECT_EQ(line_instructions(c, "_Z5otherv", "renderers/core/bvh.h", 269), std::nullopt);
+}
+
+TEST(SassLines, CanonicalNamesKeepTheirLengthAndLeaveOtherNamesAlone) {
+  const std::string a = "_ZN6raylab44_GLOBAL__N__d32385f6_11_cuda_bvh_cu_f77b205210kernelEv";
+  const std::string b = "_ZN6raylab44_GLOBAL__N__72866393_11_cuda_bvh_cu_f77b205210kernelEv";
+  EXPECT_EQ(canonical_function_name(a), canonical_function_name(b));
+  EXPECT_EQ(canonical_function_name(a).size(), a.size());
+  EXPECT_EQ(canonical_function_name("_Z6kernelPf"), "_Z6kernelPf");
+}
+
+TEST(SassListing, ReadsNvdisasmsListingAsWellAsCuobjdumps) {
+  const SassListing l = parse(kNvdisasm);
+  ASSERT_EQ(l.size(), 1u);
+  const auto& code = l.begin()->second;
+  EXPECT_EQ(code.size(), 5u);
+  EXPECT_EQ(code.at(0x10), "DADD");
+  EXPECT_EQ(code.at(0x20), "BRA");
 }
 
 }  // namespace
