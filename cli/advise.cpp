@@ -11,10 +11,12 @@
 #include <memory>
 #include <sstream>
 #include <stdexcept>
+#include <vector>
 
 #include "cli/command.h"
 #include "cli/profile_source.h"
 #include "profiling/advisor.h"
+#include "profiling/sass_lines.h"
 #include "profiling/sass_listing.h"
 #include "profiling/source_profile.h"
 
@@ -27,8 +29,8 @@ struct AdviseOptions {
   std::string json_file;
   std::string fixed_by;
   std::string times_file;
-  std::string sass_file;       // a cuobjdump -sass listing, or a binary/cubin to list
-  std::string annotated_file;  // the profile with the listing's counters, written back
+  std::vector<std::string> sass_files;  // cuobjdump -sass or nvdisasm -g listings, or binaries
+  std::string annotated_file;           // the profile with the listing's counters, written back
   size_t top = 10;
 };
 
@@ -50,9 +52,10 @@ void write_json(const std::string& path, const nlohmann::json& j) {
 }
 
 // The profile's kernels as the advisor sees them; bad input is a usage error naming the file.
-std::vector<KernelAdvice> advise_file(const nlohmann::json& doc, const std::string& file) {
+std::vector<KernelAdvice> advise_file(const nlohmann::json& doc, const std::string& file,
+                                      const SassLineCounts* line_info) {
   try {
-    return advise_profile(doc, file);
+    return advise_profile(doc, file, line_info);
   } catch (const std::runtime_error& e) {
     throw UsageError(e.what());
   }
@@ -85,16 +88,26 @@ std::optional<double> kernel_ms(const nlohmann::json& results, const std::string
   return std::nullopt;
 }
 
-// The listing of --sass: a text file as cuobjdump -sass prints it, or what cuobjdump prints of
-// a binary, object or cubin.
-SassListing read_listing(const std::string& file) {
+// What --sass gives: each instruction's opcode (the fp64 counters) and, from an nvdisasm -g
+// listing, each function's instructions per line (the unneeded-features cause).
+struct SassInput {
+  SassListing listing;
+  SassLineCounts line_info;
+  std::vector<std::string> notes;  // what could not be read, said once
+};
+
+// One --sass file: a text listing as cuobjdump -sass or nvdisasm -g prints it, or a binary,
+// object or cubin, listed with cuobjdump (and nvdisasm for the lines, where it is installed).
+void read_sass(const std::string& file, SassInput& into) {
   std::ifstream in(file, std::ios::binary);
   if (!in) throw UsageError("--sass: cannot read " + file);
   std::string head(4096, '\0');
   in.read(head.data(), head.size());
   head.resize(static_cast<size_t>(in.gcount()));
-  const bool text = head.find("Function :") != std::string::npos ||
-                    head.find("code for sm_") != std::string::npos;
+  const bool text =
+      head.find('\0') == std::string::npos &&
+      (head.find("Function :") != std::string::npos ||
+       head.find("code for sm_") != std::string::npos || head.find(".text.") != std::string::npos);
   std::string listing;
   if (text) {
     in.clear();
@@ -104,9 +117,20 @@ SassListing read_listing(const std::string& file) {
     throw std::runtime_error("--sass: " + e);
   }
   std::istringstream stream(listing);
-  SassListing out = parse_cuobjdump_sass(stream);
-  if (out.empty()) throw UsageError("--sass: " + file + " lists no function's SASS");
-  return out;
+  SassListing functions = parse_cuobjdump_sass(stream);
+  if (functions.empty()) throw UsageError("--sass: " + file + " lists no function's SASS");
+  into.listing.merge(functions);
+  std::string lines_text;
+  if (text) {
+    lines_text = std::move(listing);
+  } else if (std::string e = run_nvdisasm_line_info(file, lines_text); !e.empty()) {
+    into.notes.push_back("--sass " + file + ": no line information (" + e + ")");
+    return;
+  }
+  std::istringstream lines(lines_text);
+  SassLineCounts counts = parse_sass_line_info(lines);
+  for (auto& [function, per_line] : counts)
+    if (!per_line.empty()) into.line_info.emplace(function, std::move(per_line));
 }
 
 // Adds the listing's fp64 and conversion counters to a profile's kernels, and says so.
@@ -163,21 +187,35 @@ void run_advise(const AdviseOptions& o) {
         "advise PROFILE.json reads a recorded profile: it takes no --scene or --variant");
   }
   nlohmann::json doc = read_json(profile_file);
-  SassListing listing;
-  if (!o.sass_file.empty()) {
-    listing = read_listing(o.sass_file);
-    annotate(doc, listing, o.sass_file, profile_file);
+  SassInput sass;
+  std::string sass_source;
+  for (const std::string& f : o.sass_files) {
+    read_sass(f, sass);
+    sass_source += (sass_source.empty() ? "" : ", ") + f;
   }
+  if (o.sass_files.empty() && !o.source.variant.empty()) {
+    // Profiled just now by this binary: its own SASS gives the lines, where nvdisasm is found.
+    std::error_code ec;
+    const std::string self = std::filesystem::read_symlink("/proc/self/exe", ec).string();
+    std::string text;
+    if (!ec && run_nvdisasm_line_info(self, text).empty()) {
+      std::istringstream lines(text);
+      sass.line_info = parse_sass_line_info(lines);
+    }
+  }
+  for (const std::string& note : sass.notes) std::printf("%s\n", note.c_str());
+  if (!sass.listing.empty()) annotate(doc, sass.listing, sass_source, profile_file);
   if (!o.annotated_file.empty()) write_json(o.annotated_file, doc);
-  const std::vector<KernelAdvice> advice = advise_file(doc, profile_file);
+  const SassLineCounts* line_info = sass.line_info.empty() ? nullptr : &sass.line_info;
+  const std::vector<KernelAdvice> advice = advise_file(doc, profile_file, line_info);
   kernel_json(doc, o.source.kernel, profile_file);  // the kernel asked for exists, with lines
   nlohmann::json out = advice_json(doc, advice, o.top, profile_file);
   print_advice(doc, advice, o.source.kernel, o.top);
 
   if (!o.fixed_by.empty()) {
     nlohmann::json after_doc = read_json(o.fixed_by);
-    if (!o.sass_file.empty()) annotate(after_doc, listing, o.sass_file, o.fixed_by);
-    const std::vector<KernelAdvice> after = advise_file(after_doc, o.fixed_by);
+    if (!sass.listing.empty()) annotate(after_doc, sass.listing, sass_source, o.fixed_by);
+    const std::vector<KernelAdvice> after = advise_file(after_doc, o.fixed_by, line_info);
     const KernelSourceProfile kb =
         kernel_source_profile_from_json(kernel_json(doc, o.source.kernel, profile_file));
     const KernelSourceProfile ka =
@@ -212,7 +250,8 @@ const CommandRegistrar kAdvise{
           "advise",
           "Findings from a source profile, ranked by estimated kernel-time gain: the cause from "
           "a catalogue (fp64 leftovers, repeated global read-modify-writes, local memory, "
-          "uncoalesced access, divergence, bank conflicts, load latency, occupancy), its lines, "
+          "uncoalesced access, divergence, bank conflicts, load latency, occupancy, code for "
+          "features the scene does not use), its lines, "
           "the evidence, the estimate and its model, and what to change (docs/advisor.md)");
       auto o = std::make_shared<AdviseOptions>();
       cmd->add_option("profile", o->profile_file,
@@ -234,10 +273,12 @@ const CommandRegistrar kAdvise{
       cmd->add_option("--fixed-by", o->fixed_by,
                       "The profile of a variant that fixes some findings: which it fixed, and "
                       "the estimate beside the measured gain");
-      cmd->add_option("--sass", o->sass_file,
-                      "The kernels' SASS (a cuobjdump -sass listing, or the raylab binary or a "
-                      "cubin to list with cuobjdump): fp64 and conversion counters per line "
-                      "where the chip's SASS metrics have none (GH100)");
+      cmd->add_option("--sass", o->sass_files,
+                      "The kernels' SASS, repeatable: a cuobjdump -sass or nvdisasm -g listing, "
+                      "or the raylab binary or a cubin to list with cuobjdump and nvdisasm. It "
+                      "gives fp64 and conversion counters per line where the chip's SASS metrics "
+                      "have none (GH100), and, with line information, what the kernel compiled "
+                      "for the scene's features has on each line (unneeded-features)");
       cmd->add_option("--annotated-profile", o->annotated_file,
                       "--sass: also write the profile with the listing's counters to FILE");
       cmd->add_option("--times", o->times_file,

@@ -18,6 +18,7 @@
 #include "profiling/source_collector.h"
 #include "profiling/source_profile.h"
 #include "renderers/registry.h"
+#include "renderers/scene/scene.h"
 #include "renderers/scene/scene_json.h"
 
 namespace raylab::cli {
@@ -140,23 +141,27 @@ nlohmann::json profile_variant(const VariantInfo& info, const Scene& scene,
   options.sampling = o.sampling;
   options.sampling_period_log2 = o.sampling_period_log2;
   options.pixels = uint64_t(image.width) * image.height;
+  options.scene_features = scene.features();
   nlohmann::json parts =
       collect_source_profile([&] { renderer->render(image); }, options, build_source_root());
-  nlohmann::json doc = {{"schema", "raylab-source-profile"},
-                        {"schema_version", 1},
-                        {"variant", info.name},
-                        {"scene", o.scene_file},
-                        {"settings",
-                         {{"width", image.width},
-                          {"height", image.height},
-                          {"spp", o.settings.spp},
-                          {"depth", o.settings.max_depth},
-                          {"seed", o.settings.seed}}},
-                        {"settings_summary", settings_summary(o.settings, image)},
-                        {"gpu", gpus.devices.empty() ? "" : gpus.devices.front().name},
-                        {"git_commit", build_info().git_commit},
-                        {"source_root", build_source_root()},
-                        {"kernel_choice", renderer->prepare_stats().kernel}};
+  nlohmann::json doc = {
+      {"schema", "raylab-source-profile"},
+      {"schema_version", 1},
+      {"variant", info.name},
+      {"scene", o.scene_file},
+      {"scene_features",
+       {{"mask", scene.features()}, {"description", describe_features(scene.features())}}},
+      {"settings",
+       {{"width", image.width},
+        {"height", image.height},
+        {"spp", o.settings.spp},
+        {"depth", o.settings.max_depth},
+        {"seed", o.settings.seed}}},
+      {"settings_summary", settings_summary(o.settings, image)},
+      {"gpu", gpus.devices.empty() ? "" : gpus.devices.front().name},
+      {"git_commit", build_info().git_commit},
+      {"source_root", build_source_root()},
+      {"kernel_choice", renderer->prepare_stats().kernel}};
   doc.update(parts);
   return doc;
 }

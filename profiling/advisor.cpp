@@ -3,12 +3,16 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <filesystem>
 #include <map>
 #include <set>
 #include <stdexcept>
 #include <tuple>
 
 #include "profiling/sass_listing.h"
+#include "renderers/core/features.h"
+#include "renderers/scene/scene.h"
+#include "renderers/scene/scene_json.h"
 
 namespace raylab {
 namespace {
@@ -53,6 +57,7 @@ enum Cause : size_t {
   kBankConflicts,
   kDependentLoad,
   kOccupancy,
+  kUnneededFeatures,
   kCauseCount
 };
 
@@ -462,6 +467,87 @@ void occupancy_limit(const KernelSourceProfile& k, const nlohmann::json& launch,
   out.push_back(std::move(c));
 }
 
+// The kernel compiled for the scene's features, named as `k`'s function with its feature set
+// replaced: the same template otherwise (cuda-bvh's render_bvh<Features, ...>).
+std::string specialised_function(const std::string& mangled, uint32_t from, uint32_t to) {
+  const std::string a = "Lj" + std::to_string(from) + "E", b = "Lj" + std::to_string(to) + "E";
+  std::string out = mangled;
+  for (size_t at = out.find(a); at != std::string::npos; at = out.find(a, at + b.size()))
+    out.replace(at, a.size(), b);
+  return out;
+}
+
+void unneeded_features(const KernelSourceProfile& k, const AdviseContext& ctx,
+                       std::vector<Candidate>& out,
+                       std::map<std::string, std::string>& not_evaluated) {
+  const std::optional<uint32_t> compiled = kernel_feature_set(k.function);
+  if (!compiled) return;  // not templated on features: nothing to specialise
+  if (!ctx.scene_features) {
+    not_evaluated["unneeded-features"] =
+        "the scene's features are unknown (the profile has no scene_features and its scene "
+        "file could not be read)";
+    return;
+  }
+  const uint32_t needed = specialised_feature_set(*ctx.scene_features);
+  if (needed == *compiled || !covers(*compiled, needed)) return;  // already the scene's kernel
+  const std::string target = specialised_function(k.function, *compiled, needed);
+  if (!ctx.line_info) {
+    not_evaluated["unneeded-features"] =
+        "needs the binary's SASS with line information, for what the kernel compiled for " +
+        describe_features(needed) + " has on each line (raylab advise --sass BINARY, nvdisasm)";
+    return;
+  }
+  if (!ctx.line_info->count(canonical_function_name(target))) {
+    not_evaluated["unneeded-features"] =
+        "the SASS given lacks " + target + ", the kernel compiled for " + describe_features(needed);
+    return;
+  }
+  Candidate c;
+  c.finding.cause = "unneeded-features";
+  c.finding.kernel = k.name;
+  double extra_inst = 0;
+  uint64_t executed_total = 0, kept_total = 0;
+  for (size_t i = 0; i < k.lines.size(); ++i) {
+    const LineProfile& l = k.lines[i];
+    if (l.pc_inst.empty()) continue;
+    uint32_t executed = 0;
+    for (uint64_t n : l.pc_inst) executed += n > 0;
+    const uint32_t kept = line_instructions(*ctx.line_info, target, l.file, l.line).value_or(0);
+    executed_total += executed;
+    kept_total += std::min(kept, executed);
+    if (executed <= kept) continue;
+    // The specialised kernel has at most `kept` instructions here, so at least the rest of the
+    // line's executed ones, and their share of its samples, go.
+    const double gone = double(executed - kept) / executed;
+    claim_all(c.claims, l, i, gone);
+    extra_inst += gone * double(count(l.counters, kInst));
+    c.finding.lines.push_back(finding_line(l, {{"executed_instructions", executed},
+                                               {"specialised_instructions", kept},
+                                               {"share_gone", gone}}));
+  }
+  if (c.finding.lines.empty()) {
+    if (executed_total == 0)
+      not_evaluated["unneeded-features"] = "the profile has no per-PC counts (pc_inst_executed)";
+    return;
+  }
+  add_lines_sorted(c.finding);
+  c.finding.evidence_amount = extra_inst;
+  c.finding.evidence = {
+      {"scene_features", describe_features(*ctx.scene_features)},
+      {"compiled_for",
+       *compiled == kAllFeatures ? std::string("all features") : describe_features(*compiled)},
+      {"specialised_kernel", describe_features(needed)},
+      {"instructions_gone", extra_inst},
+      {"share_of_instructions", ratio(extra_inst, double(count(k.totals, kInst)))},
+      {"lines", c.finding.lines.size()}};
+  c.finding.model =
+      "per line: its samples x (1 - S/E), E the line's instructions this kernel executed, S the "
+      "instructions the kernel compiled for " +
+      describe_features(needed) +
+      " has there (nvdisasm -g): at least the extra executed code goes, with its stalls";
+  out.push_back(std::move(c));
+}
+
 // Gives each candidate the samples it claims, greedily: the estimates that are not bounds
 // first, each in the order of its stand-alone estimate, then the bounds; a line's samples of
 // one reason are claimed at most once in all.
@@ -515,6 +601,10 @@ const std::vector<AdvisorCause>& advisor_catalogue() {
       {"dependent-load-latency", "dependent-load latency",
        "Give the warp independent work while the load is in flight: fetch the next node early, "
        "shrink the data so more of it is cached, or raise occupancy."},
+      {"unneeded-features", "code for features the scene does not use",
+       "Run the kernel compiled for the scene's features only (if constexpr on a feature mask, "
+       "as cuda-bvh picks its kernel), or keep the unused features' per-sample setup off the "
+       "hot path."},
       {"occupancy-limit", "occupancy limited by registers or shared memory",
        "Let more warps fit on an SM: fewer registers (__launch_bounds__, -maxrregcount) or less "
        "shared memory per block, so latency is hidden by other warps."}};
@@ -556,8 +646,22 @@ nlohmann::json finding_json(const Finding& f, size_t rank) {
 
 }  // namespace
 
+std::optional<uint32_t> kernel_feature_set(const std::string& mangled) {
+  for (size_t at = mangled.find("ILj"); at != std::string::npos; at = mangled.find("ILj", at + 1)) {
+    const size_t digits = at + 3, end = mangled.find('E', digits);
+    if (end == std::string::npos || end == digits) continue;
+    if (mangled.find_first_not_of("0123456789", digits) != end) continue;
+    const unsigned long long v = std::stoull(mangled.substr(digits, end - digits));
+    if (v == kAllFeatures) return kAllFeatures;
+    for (uint32_t set : kSpecialisedFeatureSets)
+      if (v == set) return set;
+  }
+  return std::nullopt;
+}
+
 KernelAdvice advise_kernel(const KernelSourceProfile& k, const nlohmann::json& launch,
-                           uint64_t pixels) {
+                           const AdviseContext& context) {
+  const uint64_t pixels = context.pixels;
   KernelAdvice out;
   out.name = k.name;
   out.function = k.function;
@@ -572,6 +676,7 @@ KernelAdvice advise_kernel(const KernelSourceProfile& k, const nlohmann::json& l
   divergence(k, cs);
   dependent_loads(k, cs);
   occupancy_limit(k, launch, cs, out.not_evaluated);
+  unneeded_features(k, context, cs, out.not_evaluated);
   if (k.samples == 0)
     out.not_evaluated["estimates"] = "the profile has no PC samples: findings are unranked";
   allocate(k, cs);
@@ -592,9 +697,37 @@ KernelAdvice advise_kernel(const KernelSourceProfile& k, const nlohmann::json& l
   return out;
 }
 
-std::vector<KernelAdvice> advise_profile(const nlohmann::json& profile, const std::string& what) {
+namespace {
+
+// The profiled scene's features: the profile's own record, else its scene file read again.
+std::optional<uint32_t> scene_features_of(const nlohmann::json& profile) {
+  if (const nlohmann::json& f = profile.value("scene_features", nlohmann::json());
+      f.is_object() && f.value("mask", nlohmann::json()).is_number_unsigned())
+    return f["mask"].get<uint32_t>();
+  const std::string scene = profile.value("scene", "");
+  if (scene.empty()) return std::nullopt;
+  namespace fs = std::filesystem;
+  for (const fs::path& p : {fs::path(scene), fs::path(profile.value("source_root", "")) / scene}) {
+    std::error_code ec;
+    if (!fs::is_regular_file(p, ec)) continue;
+    try {
+      return load_scene_file(p.string()).features();
+    } catch (const std::exception&) {
+      return std::nullopt;
+    }
+  }
+  return std::nullopt;
+}
+
+}  // namespace
+
+std::vector<KernelAdvice> advise_profile(const nlohmann::json& profile, const std::string& what,
+                                         const SassLineCounts* line_info) {
   check_source_profile_doc(profile, what);
-  uint64_t pixels = 0;
+  AdviseContext context;
+  context.line_info = line_info;
+  context.scene_features = scene_features_of(profile);
+  uint64_t& pixels = context.pixels;
   if (const nlohmann::json& s = profile.value("settings", nlohmann::json());
       s.is_object() && s.value("width", nlohmann::json()).is_number_unsigned() &&
       s.value("height", nlohmann::json()).is_number_unsigned())
@@ -607,7 +740,7 @@ std::vector<KernelAdvice> advise_profile(const nlohmann::json& profile, const st
     } catch (const std::exception& e) {
       throw std::runtime_error(what + ": " + e.what());
     }
-    out.push_back(advise_kernel(k, kj.value("launch", nlohmann::json()), pixels));
+    out.push_back(advise_kernel(k, kj.value("launch", nlohmann::json()), context));
   }
   return out;
 }
@@ -630,12 +763,13 @@ nlohmann::json kernel_advice_json(const KernelAdvice& k, size_t top) {
 
 }  // namespace
 
-nlohmann::json advice_for_kernels(const nlohmann::json& kernels, size_t top, uint64_t pixels) {
+nlohmann::json advice_for_kernels(const nlohmann::json& kernels, size_t top,
+                                  const AdviseContext& context) {
   nlohmann::json out = nlohmann::json::array();
   for (const nlohmann::json& kj : kernels) {
     nlohmann::json k =
         kernel_advice_json(advise_kernel(kernel_source_profile_from_json(kj),
-                                         kj.value("launch", nlohmann::json()), pixels),
+                                         kj.value("launch", nlohmann::json()), context),
                            top);
     k.erase("launch");  // the kernel's own record has it
     out.push_back(std::move(k));

@@ -13,6 +13,7 @@
 #include <string>
 #include <vector>
 
+#include "profiling/sass_lines.h"
 #include "profiling/source_profile.h"
 
 namespace raylab {
@@ -59,19 +60,43 @@ struct KernelAdvice {
   size_t minor_findings = 0;  // of them, each under 0.5% of the samples once allocated
 };
 
+// What the advisor knows beyond the kernel's own profile.
+struct AdviseContext {
+  // The frame's pixels, so that a kernel whose warps each render many pixels (persistent
+  // threads) has its stores counted per warp of pixels, not per warp launched; 0 if unknown.
+  uint64_t pixels = 0;
+  // The features the profiled scene uses (renderers/core/features.h), where known.
+  std::optional<uint32_t> scene_features;
+  // The binary's SASS with line information (nvdisasm -g), where given: what a kernel compiled
+  // for fewer features has on each line (the unneeded-features cause).
+  const SassLineCounts* line_info = nullptr;
+};
+
 // Every kernel of a source-profile document, heaviest first, each with its ranked findings.
-// Throws std::runtime_error (naming `what`, the profile's file) on a document of another schema
-// or a malformed kernel.
-std::vector<KernelAdvice> advise_profile(const nlohmann::json& profile, const std::string& what);
-// `pixels`: the frame's, so that a kernel whose warps each render many pixels (persistent
-// threads) has its stores counted per warp of pixels, not per warp launched; 0 if unknown.
+// The scene's features come from the profile's `scene_features`, else from its scene file
+// (as named, or under its source_root). Throws std::runtime_error (naming `what`, the
+// profile's file) on a document of another schema or a malformed kernel.
+std::vector<KernelAdvice> advise_profile(const nlohmann::json& profile, const std::string& what,
+                                         const SassLineCounts* line_info = nullptr);
 KernelAdvice advise_kernel(const KernelSourceProfile& k, const nlohmann::json& launch,
-                           uint64_t pixels = 0);
+                           const AdviseContext& context);
+inline KernelAdvice advise_kernel(const KernelSourceProfile& k, const nlohmann::json& launch,
+                                  uint64_t pixels = 0) {
+  AdviseContext c;
+  c.pixels = pixels;
+  return advise_kernel(k, launch, c);
+}
+
+// The feature set a kernel was compiled for, read off its mangled name (the first template
+// argument that is kAllFeatures or one of kSpecialisedFeatureSets: `ILj4294967295E`), or
+// nullopt for a kernel not templated on features.
+std::optional<uint32_t> kernel_feature_set(const std::string& mangled);
 
 // The `advice` part of a source profile: per kernel of `kernels` (a profile's "kernels" array)
 // its top findings, as the advice document has them. Written by the collector into every
 // profile, so a report shows the findings without running the advisor.
-nlohmann::json advice_for_kernels(const nlohmann::json& kernels, size_t top, uint64_t pixels);
+nlohmann::json advice_for_kernels(const nlohmann::json& kernels, size_t top,
+                                  const AdviseContext& context);
 
 // The advice document (docs/results-schema.md, "Advice schema"): `top` findings a kernel.
 nlohmann::json advice_json(const nlohmann::json& profile, const std::vector<KernelAdvice>& advice,

@@ -26,6 +26,7 @@
 #include "profiling/gpu_devices.h"
 #include "profiling/metrics_collector.h"
 #include "profiling/occupancy.h"
+#include "profiling/sass_lines.h"
 #include "profiling/sass_listing.h"
 #include "renderers/core/stopwatch.h"
 
@@ -903,8 +904,11 @@ std::string kernel_level_counters(const std::function<void()>& work,
   return names.empty() ? "the range profiler supports none of the SASS counters" : "";
 }
 
-// Each profiled kernel's cubin through cuobjdump -sass, its listing added to the kernels.
-nlohmann::json list_captured_cubins(nlohmann::json& kernels) {
+// Each profiled kernel's cubin through cuobjdump -sass, its listing added to the kernels; and
+// through nvdisasm -g where it is installed, each function's instructions per line into
+// `line_info` (the advisor's unneeded-features cause: the specialised kernels of the same
+// module are in the same cubin).
+nlohmann::json list_captured_cubins(nlohmann::json& kernels, SassLineCounts& line_info) {
   std::set<uint64_t> crcs;
   for (const nlohmann::json& k : kernels) crcs.insert(k.value("cubin_crc", uint64_t(0)));
   SassListing listing;
@@ -920,8 +924,12 @@ nlohmann::json list_captured_cubins(nlohmann::json& kernels) {
       out.write(reinterpret_cast<const char*>(cubin->data()),
                 static_cast<std::streamsize>(cubin->size()));
     }
-    std::string text;
+    std::string text, lines;
     error = run_cuobjdump_sass(file.string(), text);
+    if (error.empty() && run_nvdisasm_line_info(file.string(), lines).empty()) {
+      std::istringstream in(lines);
+      line_info.merge(parse_sass_line_info(in));
+    }
     std::error_code ec;
     std::filesystem::remove(file, ec);
     if (!error.empty()) break;
@@ -1116,11 +1124,16 @@ nlohmann::json collect_source_profile(const std::function<void()>& work,
   // The fp64 and conversion counters the chip's SASS metrics lack, from the SASS of the very
   // cubins that ran (sass_listing.h); without cuobjdump the part says so and the advisor names
   // the counters it could not read.
-  doc["sass_listing"] = list_captured_cubins(doc["kernels"]);
+  SassLineCounts line_info;
+  doc["sass_listing"] = list_captured_cubins(doc["kernels"], line_info);
   // The advisor's top findings per kernel (profiling/advisor.h), from what was just measured.
   // A failure here must not cost the measured profile: it is recorded instead.
   try {
-    doc["advice"] = advice_for_kernels(doc["kernels"], kAdviceFindings, options.pixels);
+    AdviseContext context;
+    context.pixels = options.pixels;
+    context.scene_features = options.scene_features;
+    context.line_info = line_info.empty() ? nullptr : &line_info;
+    doc["advice"] = advice_for_kernels(doc["kernels"], kAdviceFindings, context);
   } catch (const std::exception& e) {
     doc["advice"] = {{"error", e.what()}};
   }

@@ -35,6 +35,8 @@ struct SourceCollectOptions {
   bool kernel_level_check = true;
   // The frame's pixels, for the advisor's per-pixel counts (0: unknown; see advisor.h).
   uint64_t pixels = 0;
+  // The features the scene uses, for the advisor's unneeded-features cause (advisor.h).
+  std::optional<uint32_t> scene_features;
 };
 
 // The parts of a source-profile document (docs/results-schema.md) that come from the GPU:

@@ -3,7 +3,7 @@
 predicted gain against the measured one, and the paper's three fixes among cuda-baseline's top
 findings, on the right lines. Writes the Markdown record and exits 1 when a check fails.
 
-  profiling/validation/advisor_check.py DIR [--raylab BIN] [--sass LISTING|BINARY]
+  profiling/validation/advisor_check.py DIR [--raylab BIN] [--sass LISTING|BINARY ...]
                                             [-o advisor-<gpu>-<commit>.md]
 
 DIR holds the source profiles `source-<variant>.json` of cuda-baseline, cuda-fixed,
@@ -58,13 +58,18 @@ def profile_path(folder: str, variant: str) -> str:
     raise InputError(f"{folder}: no source profile of {variant} ({' or '.join(names)})")
 
 
-def advise(raylab: str, args: list[str], sass: str | None = None) -> dict:
-    if sass:
-        args = [*args, "--sass", sass]
+# The checkout this script is in: raylab advise runs there, so that a profile's scene path
+# (relative, as the device recorded it) names the scene whose features it reads.
+CHECKOUT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+
+
+def advise(raylab: str, args: list[str], sass: list[str] | None = None) -> dict:
+    for listing in sass or []:
+        args = [*args, "--sass", listing]
     with tempfile.TemporaryDirectory() as tmp:
         out = os.path.join(tmp, "advice.json")
         p = subprocess.run([raylab, "advise", *args, "--top", "20", "--json", out],
-                           capture_output=True, text=True, timeout=300)
+                           capture_output=True, text=True, timeout=300, cwd=CHECKOUT)
         if p.returncode != 0:
             raise InputError(f"raylab advise {' '.join(args)}: {p.stderr.strip()}")
         with open(out, encoding="utf-8") as f:
@@ -124,9 +129,16 @@ def run(argv: list[str]) -> int:
     ap.add_argument("folder")
     ap.add_argument("--raylab", default=os.environ.get("RAYLAB_BIN", "raylab"))
     ap.add_argument("-o", "--output")
-    ap.add_argument("--sass", help="the kernels' SASS (a cuobjdump -sass listing or the raylab "
-                    "binary the profiles were taken with): fp64 counters where the chip has none")
+    ap.add_argument("--sass", action="append",
+                    help="the kernels' SASS, repeatable (a cuobjdump -sass or nvdisasm -g listing, "
+                    "or the raylab binary the profiles were taken with): fp64 counters where the "
+                    "chip has none, and the specialised kernel's lines (unneeded-features)")
     a = ap.parse_args(argv)
+    shown_folder = a.folder  # as given, for the record; the runs get absolute paths (CHECKOUT)
+    a.folder = os.path.abspath(a.folder)
+    a.sass = [os.path.abspath(x) for x in a.sass or []]
+    if os.sep in a.raylab:
+        a.raylab = os.path.abspath(a.raylab)
     try:
         times = os.path.join(a.folder, "advisor-pairs.json")
         if not os.path.isfile(times):
@@ -150,7 +162,7 @@ def run(argv: list[str]) -> int:
     base = pairs[0]
     gpu, commit = base.get("gpu", "?"), base.get("git_commit", "?")
     out = [f"# raylab advise against measured fixes ({gpu}, {commit})", "",
-           f"Profiles and times: `{a.folder}` (the paper's workload, "
+           f"Profiles and times: `{shown_folder}` (the paper's workload, "
            f"{base.get('settings_summary', '?')}). Check: the predicted gain within "
            f"{RATIO_RANGE[0]} to {RATIO_RANGE[1]} of the measured one for every pair, the band "
            f"widened by {NOISE_SIGMAS:g} standard uncertainties (u) of the measured gain (both "

@@ -207,14 +207,15 @@ def unpacked_h100(tmp_path):
 
 def test_the_h100_profiles_give_the_recorded_verdicts(tmp_path):
     # What the device showed at 7e3839d, kept so that a change of the model shows in its effect
-    # on real data: three pairs within the band (the occupancy model for the two that changed
-    # occupancy, no gain against no gain for the paper's fixes), cuda-bvh's specialisation
-    # outside it (its gain is instructions the specialised kernel does not execute, which no
-    # cause of the catalogue predicts); fp64 leftovers and local memory in cuda-baseline's top
-    # five, the framebuffer's read-modify-write sixth (both at 0.0% on an H100).
+    # on real data: every pair within the band (the occupancy model for the two that changed
+    # occupancy, no gain against no gain for the paper's fixes, the unneeded-features cause for
+    # cuda-bvh's specialisation, read off the specialised kernel's lines in nvdisasm -g); fp64
+    # leftovers and local memory in cuda-baseline's top five, the framebuffer's
+    # read-modify-write sixth (both at 0.0% on an H100).
     d = unpacked_h100(tmp_path)
     out = tmp_path / "record.md"
-    p = check(d, "--sass", str(d / "raylab-7e3839d.sass"), "-o", str(out))
+    p = check(d, "--sass", str(d / "raylab-7e3839d.sass"),
+              "--sass", str(d / "cuda-bvh-lines-7e3839d.sass"), "-o", str(out))
     assert p.returncode == 1, p.stderr
     text = out.read_text()
     rows = {r.split("|")[1].strip(): r for r in text.splitlines() if r.startswith("| cuda-")}
@@ -222,10 +223,16 @@ def test_the_h100_profiles_give_the_recorded_verdicts(tmp_path):
     assert rows["cuda-iterative against cuda-fixed"].rstrip().endswith("| yes |")
     assert "occupancy 12.5% -> 25.0%" in rows["cuda-iterative against cuda-fixed"]
     assert rows["cuda-shared against cuda-iterative"].rstrip().endswith("| yes |")
-    assert rows["cuda-bvh against cuda-bvh-general"].rstrip().endswith("| NO |")
+    bvh = rows["cuda-bvh against cuda-bvh-general"]
+    assert bvh.rstrip().endswith("| yes |") and "code for features the scene does not use" in bvh
     assert "- fp64-leftovers: among the top five: 4 lines, none with fp64 in cuda-fixed (ok)" in text
     assert "- local-memory: among the top five (ok)" in text
     assert "- global-rmw-loop: NOT in the top five (FAILED)" in text
-    # Without the listing the fp64 cause cannot be judged on a GH100 profile.
+    # Without the line listing the specialisation is not predicted, and without any listing the
+    # fp64 cause cannot be judged on a GH100 profile.
+    p = check(d, "--sass", str(d / "raylab-7e3839d.sass"))
+    assert "| cuda-bvh against cuda-bvh-general |" in p.stdout
+    assert [r for r in p.stdout.splitlines()
+            if r.startswith("| cuda-bvh against")][0].rstrip().endswith("| NO |")
     p = check(d)
     assert "- fp64-leftovers: NOT in the top five (FAILED)" in p.stdout

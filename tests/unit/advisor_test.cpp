@@ -6,6 +6,9 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <sstream>
+
+#include "renderers/core/features.h"
 
 namespace raylab {
 namespace {
@@ -252,6 +255,114 @@ TEST(Advisor, APairWhoseOccupancyChangedIsPredictedByTheOccupancyModel) {
   EXPECT_TRUE(same.occupancy.is_null());
   EXPECT_NEAR(same.predicted_gain, 0.0, 1e-12);
   EXPECT_NE(format_pair(up).find("occupancy  12.5% -> 25.0%"), std::string::npos);
+}
+
+// An all-features kernel (cuda-bvh-general's template) with per-PC counts: `executed` of the
+// line's `pcs` PCs ran.
+LineProfile line_with_pcs(uint32_t line, uint32_t pcs, uint32_t executed,
+                          std::map<std::string, uint64_t> stalls) {
+  LineProfile l = plain_line(line, std::move(stalls));
+  for (uint32_t i = 0; i < pcs; ++i) {
+    l.pc_offsets.push_back(16 * (uint64_t(line) * 64 + i));
+    l.pc_inst.push_back(i < executed ? 100 : 0);
+    l.pc_thread_inst.push_back(i < executed ? 3200 : 0);
+  }
+  l.pcs = pcs;
+  return l;
+}
+
+constexpr const char* kGeneralKernel =
+    "_ZN6raylab44_GLOBAL__N__d32385f6_11_cuda_bvh_cu_f77b205210render_bvhILj4294967295ELi4ENS_"
+    "9BvhAccelTILj4294967295ELj32EEEEEvPKNS_9SceneViewENS_8PixelJobENS0_9TileQueueE";
+// The same template for the paper scene's features (kSpheresMirrors = 357), from another build
+// (another anonymous-namespace hash), as nvdisasm -g lists it.
+constexpr const char* kSpecialisedListing = R"SASS(
+.text._ZN6raylab44_GLOBAL__N__72866393_11_cuda_bvh_cu_f77b205210render_bvhILj357ELi4ENS_9BvhAccelTILj357ELj32EEEEEvPKNS_9SceneViewENS_8PixelJobENS0_9TileQueueE:
+	//## File "/build/raylab/renderers/core/a.h", line 10
+        /*0000*/                   LDC R1, c[0x0][0x28] ;
+        /*0010*/                   IADD3 R1, R1, -0x200, RZ ;
+	//## File "/build/raylab/renderers/core/a.h", line 20
+        /*0020*/                   FFMA R3, R3, R3, R4 ;
+	//## File "/build/raylab/renderers/core/b.h", line 30
+        /*0030*/                   EXIT ;
+)SASS";
+
+TEST(Advisor, UnneededFeaturesClaimTheExecutedCodeTheSpecialisedKernelLacks) {
+  // Line 10: 8 PCs executed, the specialised kernel has 2 there: 3/4 of its samples go. Line 20:
+  // 4 of 6 executed, 1 kept: 3/4. Line 30 is in a.h here but b.h in the listing, so the
+  // specialised kernel has nothing on it: all of it goes. Line 50 executes nothing.
+  std::vector<LineProfile> lines = {line_with_pcs(10, 8, 8, {{"wait", 200}}),
+                                    line_with_pcs(20, 6, 4, {{"wait", 40}, {"selected", 40}}),
+                                    line_with_pcs(30, 3, 3, {{"selected", 100}}),
+                                    line_with_pcs(50, 2, 0, {{"wait", 50}})};
+  KernelSourceProfile k = kernel_of(lines);
+  k.function = kGeneralKernel;
+  std::istringstream in(kSpecialisedListing);
+  const SassLineCounts listing = parse_sass_line_info(in);
+  AdviseContext c;
+  c.scene_features = kSpheresMirrors & ~kFeatureDirectionalLight;  // covered by kSpheresMirrors
+  c.line_info = &listing;
+  const KernelAdvice a = advise_kernel(k, launch(), c);
+  const Finding* f = find(a, "unneeded-features");
+  ASSERT_NE(f, nullptr);
+  EXPECT_FALSE(f->bound);
+  // 200 x 3/4 + 80 x 3/4 + 100 = 310 of 1000 samples.
+  EXPECT_NEAR(*f->gain, 0.31, 1e-12);
+  ASSERT_EQ(f->lines.size(), 3u);
+  EXPECT_EQ(f->lines[0].line, 10u);
+  EXPECT_EQ(f->lines[0].evidence["specialised_instructions"], 2);
+  EXPECT_EQ(f->evidence["compiled_for"], "all features");
+  // 1000 warp instructions a line: 750 + 750 + 1000.
+  EXPECT_NEAR(f->evidence_amount, 2500, 1e-9);
+
+  // The kernel already compiled for the scene's set: nothing to say.
+  KernelSourceProfile specialised = k;
+  specialised.function = std::string(kGeneralKernel);
+  for (const char* from = "Lj4294967295E"; specialised.function.find(from) != std::string::npos;)
+    specialised.function.replace(specialised.function.find(from), 13, "Lj357E");
+  EXPECT_EQ(find(advise_kernel(specialised, launch(), c), "unneeded-features"), nullptr);
+  // A scene that needs every feature: no smaller kernel.
+  AdviseContext all = c;
+  all.scene_features = kAllFeatures;
+  EXPECT_EQ(find(advise_kernel(k, launch(), all), "unneeded-features"), nullptr);
+  // Without the listing, or without the scene's features, it is named as not evaluated.
+  AdviseContext no_listing = c;
+  no_listing.line_info = nullptr;
+  const KernelAdvice n = advise_kernel(k, launch(), no_listing);
+  EXPECT_EQ(find(n, "unneeded-features"), nullptr);
+  EXPECT_NE(n.not_evaluated.at("unneeded-features").find("nvdisasm"), std::string::npos);
+  AdviseContext no_scene = c;
+  no_scene.scene_features.reset();
+  EXPECT_EQ(advise_kernel(k, launch(), no_scene).not_evaluated.count("unneeded-features"), 1u);
+  // A kernel not templated on features is not concerned.
+  EXPECT_EQ(advise_kernel(kernel_of(lines), launch(), c).not_evaluated.count("unneeded-features"),
+            0u);
+}
+
+TEST(Advisor, AKernelsFeatureSetIsReadOffItsMangledName) {
+  EXPECT_EQ(kernel_feature_set(kGeneralKernel), kAllFeatures);
+  EXPECT_EQ(kernel_feature_set("_Z10render_bvhILj357ELi4EEvv"), kSpheresMirrors);
+  EXPECT_EQ(kernel_feature_set("_Z10render_bvhILj358ELi4EEvv"), std::nullopt);  // not a set
+  EXPECT_EQ(kernel_feature_set("_Z15render_baselinev"), std::nullopt);
+}
+
+TEST(Advisor, APairThatSpecialisesTheKernelFixesTheUnneededFeatures) {
+  std::vector<LineProfile> lines = {line_with_pcs(10, 8, 8, {{"wait", 200}})};
+  KernelSourceProfile general = kernel_of(lines);
+  general.function = kGeneralKernel;
+  KernelSourceProfile specialised = kernel_of({line_with_pcs(10, 2, 2, {{"wait", 50}})}, 850);
+  specialised.function = general.function;
+  specialised.function.replace(specialised.function.find("Lj4294967295E"), 13, "Lj357E");
+  specialised.function.replace(specialised.function.find("Lj4294967295E"), 13, "Lj357E");
+  std::istringstream in(kSpecialisedListing);
+  const SassLineCounts listing = parse_sass_line_info(in);
+  AdviseContext c;
+  c.scene_features = kSpheresMirrors;
+  c.line_info = &listing;
+  const PairCheck p = check_pair(advise_kernel(general, launch(), c), general,
+                                 advise_kernel(specialised, launch(), c), specialised);
+  EXPECT_NEAR(p.fixed_gain, 0.15, 1e-12);  // 200 x 3/4 of 1000
+  EXPECT_NEAR(p.predicted_gain, 0.15, 1e-12);
 }
 
 TEST(Advisor, ASampleIsClaimedOnceAndEstimatesComeBeforeBounds) {
