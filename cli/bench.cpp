@@ -26,7 +26,8 @@ struct BenchOptions {
   std::vector<std::string> refs, bisect, only;
   int rounds = 2, jobs = 0;
   double threshold = 5, alpha = 0.05;
-  bool higher_is_better = false, lower_is_better = false, resume = false, force = false;
+  bool higher_is_better = false, lower_is_better = false, speedup = false, resume = false,
+       force = false;
 };
 
 std::string number(double v) {
@@ -54,6 +55,7 @@ std::vector<std::string> script_args(const BenchOptions& o) {
   if (!o.metric.empty()) a.insert(a.end(), {"--metric", o.metric});
   if (o.higher_is_better) a.push_back("--higher-is-better");
   if (o.lower_is_better) a.push_back("--lower-is-better");
+  if (o.speedup) a.push_back("--speedup");
   if (!o.cache_dir.empty()) a.insert(a.end(), {"--cache-dir", o.cache_dir});
   if (!o.repo.empty()) a.insert(a.end(), {"--repo", o.repo});
   if (o.jobs > 0) a.insert(a.end(), {"--jobs", std::to_string(o.jobs)});
@@ -108,6 +110,10 @@ const CommandRegistrar kBench{
       cmd->add_flag("--lower-is-better", o->lower_is_better,
                     "--metric: a rise is worse (the default for counts and bytes)")
           ->excludes(higher);
+      cmd->add_flag("--speedup", o->speedup,
+                    "--bisect: find the first commit that made the point faster (or, with "
+                    "--metric, more efficient) than GOOD by more than --threshold, instead of "
+                    "slower");
       cmd->add_option("--rounds", o->rounds,
                       "Times each point runs on each ref, the order of the refs flipped every "
                       "round; the rounds' timed runs are pooled")
@@ -136,6 +142,8 @@ const CommandRegistrar kBench{
       cmd->callback([o] {
         if (o->bisect.empty() && o->refs.size() < 2)
           throw UsageError("bench: give at least two --ref (or --bisect GOOD BAD)");
+        if (o->speedup && o->bisect.empty())
+          throw UsageError("bench: --speedup is for --bisect GOOD BAD");
         if (o->bisect.empty() && o->output.empty())
           throw UsageError("bench: give the output folder with -o DIR");
         std::signal(SIGINT, wait_for_script);

@@ -56,7 +56,10 @@
 #                    the pinned framebuffer download (BENCH_BEFORE, BENCH_AFTER); docs/bench.md
 #   bisect-iterative raylab bench --bisect of cuda-iterative's kernel time from the first H100
 #                    baseline's tree to a6d9560 (BISECT_GOOD, BISECT_BAD, BISECT_THRESHOLD)
-#                    Both need the history: a clone, or .bench-git/raylab.bundle carried
+#   bisect-specialisation raylab bench --bisect --speedup of cuda-bvh's kernel time from a6d9560
+#                    (the specialised kernel 1.89x slower than the general one) to 73a4e0a
+#                    (1.06x faster): the commit that ended the loss (docs/fast-variants.md)
+#                    All three need the history: a clone, or .bench-git/raylab.bundle carried
 #                    (git bundle create .bench-git/raylab.bundle --all)
 #   accuracy-tests   build, then the GPU tests of issue 22: the spawning hard cases on every CUDA
 #                    variant (SpawningCase, LightOnTheSurface, the agreement cases), cuda-reference
@@ -224,6 +227,26 @@ SPEC
       "$bin" bench --bisect "${BISECT_GOOD:-dcdf9f5}" "${BISECT_BAD:-a6d9560}" \
         "$dir/bisect-iterative-spec.json" --only variant=cuda-iterative --time kernel \
         --threshold "${BISECT_THRESHOLD:-10}" --preset gpu --repo "$repo" -o "$bisect_dir"
+      rc=$?
+      cp "$bisect_dir"/bisect.json "$bisect_dir"/bisect.md "$dir"/ 2>/dev/null
+      return $rc ;;
+    bisect-specialisation) ensure_raylab "$dir" && bench_repo 73a4e0a || return 1
+      # The paper point on cuda-bvh (the specialised kernel), kernel time only; a commit is
+      # "bad" (has the change) when its kernel is faster than a6d9560's by more than 20%: the
+      # loss was 10.25 -> 5.22 ms, the general kernel moving 2% meanwhile.
+      sed 's/"cuda-iterative"/"cuda-bvh"/; s/paper-table2-bisect/paper-bvh-bisect/' \
+        <<'SPEC' >"$dir/bisect-specialisation-spec.json"
+{"name": "paper-table2-bisect",
+ "scenes": [{"generator": "paper-random", "name": "paper-random", "spheres": 1000, "seed": 1}],
+ "axes": {"variant": "cuda-iterative", "resolution": "1280x720", "spp": 5, "depth": 5, "seed": 1},
+ "repetitions": {"warmup_runs": 1, "min_runs": 10, "max_runs": 200, "min_time_s": 1,
+                 "target_rel_noise": 0.02, "max_time_s": 60},
+ "metrics": "none", "references": false, "images": false}
+SPEC
+      local bisect_dir=${BISECT_DIR:-/tmp/raylab-bisect-specialisation} rc
+      "$bin" bench --bisect "${BISECT_GOOD:-a6d9560}" "${BISECT_BAD:-73a4e0a}" \
+        "$dir/bisect-specialisation-spec.json" --only variant=cuda-bvh --time kernel --speedup \
+        --threshold "${BISECT_THRESHOLD:-20}" --preset gpu --repo "$repo" -o "$bisect_dir"
       rc=$?
       cp "$bisect_dir"/bisect.json "$bisect_dir"/bisect.md "$dir"/ 2>/dev/null
       return $rc ;;

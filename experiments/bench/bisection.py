@@ -19,12 +19,19 @@ number from an hour before. A commit is *bad* when its point is
   `--higher-is-better` / `--lower-is-better` overrides the direction. Metrics are counters,
   not noisy samples: no noise test, as in `raylab compare`.
 
+With `--speedup` the search is for the first commit that made the point *faster* (or, with
+`--metric`, more efficient) than GOOD by more than the threshold, beyond the noise: the commit
+that ended a slowdown or brought a gain nobody can name (git bisect's `old`/`new` terms). GOOD
+is then the commit before the change and BAD one after it; "bad" in the state and the table
+means "has the change".
+
 A commit that cannot be built, or whose point fails or is missing, is skipped (git bisect's
 `skip`): the search tries the nearest other commit. BAD itself is measured first; if it is not
 bad there is nothing to find.
 
 Exit status: 0 the first bad commit was found (or, with skipped commits in the way, the few it
-is among: all are printed), 1 BAD is not slower than GOOD by more than the threshold, 2 bad
+is among: all are printed), 1 BAD is not slower (--speedup: faster) than GOOD by more than the
+threshold, 2 bad
 input (a dirty working tree, unknown refs, GOOD not an ancestor of BAD, POINT matching other
 than one point, GOOD or BAD not buildable, DIR holding another bisect), 130 interrupted.
 """
@@ -53,6 +60,7 @@ STATE_SCHEMA = "raylab-bisect"
 def judge(args, good_rec: raylab_results.Record, rec: raylab_results.Record) -> dict:
     """The verdict on one commit's record against GOOD's: bad, good or skip, and why."""
     point = tables.describe_point(rec.params) or rec.id
+    speedup = getattr(args, "speedup", False)
     if not rec.ok:
         return {"verdict": "skip", "why": f"the point failed: {rec.error}"}
     if args.metric:
@@ -73,7 +81,7 @@ def judge(args, good_rec: raylab_results.Record, rec: raylab_results.Record) -> 
             delta = (vc / vg - 1) * 100 if vg else (math.inf if vc > 0 else 0.0)
             worse = -delta if higher_better else delta
             change = units.relative(delta / 100) if math.isfinite(delta) else "new"
-        bad = worse > args.threshold
+        bad = (-worse if speedup else worse) > args.threshold
         return {"verdict": "bad" if bad else "good",
                 "why": f"{args.metric} {units.metric(vg, unit)} -> {units.metric(vc, unit)} "
                        f"({change}; {'higher' if higher_better else 'lower'} is better, "
@@ -83,13 +91,18 @@ def judge(args, good_rec: raylab_results.Record, rec: raylab_results.Record) -> 
     tr = compare.compare_time(point, good_rec, rec, {**compare.DEFAULT_BUDGET,
                                                      "time_pct": args.threshold},
                               args.alpha, args.time)
-    bad = tr.regression
+    if speedup:
+        bad = tr.significant and tr.change_pct is not None and tr.change_pct < -args.threshold
+    else:
+        bad = tr.regression
     if bad:
-        why = f"slower by more than {units.sig(args.threshold)}%, beyond the noise"
-    elif tr.significant and tr.change_pct is not None and tr.change_pct > 0:
-        why = f"slower, but by less than {units.sig(args.threshold)}%"
+        why = (f"{'faster' if speedup else 'slower'} by more than "
+               f"{units.sig(args.threshold)}%, beyond the noise")
+    elif tr.significant and tr.change_pct is not None and (tr.change_pct < 0) == speedup:
+        why = (f"{'faster' if speedup else 'slower'}, but by less than "
+               f"{units.sig(args.threshold)}%")
     elif tr.significant:
-        why = "faster"
+        why = "slower" if speedup else "faster"
     else:
         why = "same within the noise"
     return {"verdict": "bad" if bad else "good",
@@ -122,12 +135,12 @@ class Bisect:
                       "only": args.only, "threshold": args.threshold, "metric": args.metric,
                       "direction": args.direction, "time": args.time, "alpha": args.alpha,
                       "rounds": args.rounds, "preset": args.preset, "candidates": candidates,
-                      "steps": []}
+                      "speedup": bool(getattr(args, "speedup", False)), "steps": []}
 
     # State -------------------------------------------------------------------------------
 
     KEYS = ("good", "bad", "spec_sha256", "only", "threshold", "metric", "direction", "time",
-            "alpha", "rounds", "preset", "candidates")
+            "alpha", "rounds", "preset", "candidates", "speedup")
 
     def restore(self) -> None:
         old = load_state(self.state_path)
@@ -136,9 +149,11 @@ class Bisect:
                 raise BenchError(f"{self.out_dir} is not empty and holds no bisect "
                                  "(--force to use it anyway)")
             return
-        if any(old.get(k) != self.state[k] for k in self.KEYS):
+        def recorded(k):  # a state written before --speedup existed searched for slowdowns
+            return old.get(k, False) if k == "speedup" else old.get(k)
+        if any(recorded(k) != self.state[k] for k in self.KEYS):
             if not self.args.force:
-                differ = [k for k in self.KEYS if old.get(k) != self.state[k]]
+                differ = [k for k in self.KEYS if recorded(k) != self.state[k]]
                 raise BenchError(f"{self.out_dir} holds another bisect ({', '.join(differ)} "
                                  "differ): --force to start over, or another -o")
             return
@@ -221,7 +236,7 @@ class Bisect:
         try:
             first = self.measure(self.bad.commit, progress)
             if first["verdict"] != "bad":
-                self.save(status="done", result="BAD is not a regression")
+                self.save(status="done", result=f"BAD is not {self.what()}")
                 self.print_steps()
                 print(f"BAD ({self.bad.short}) is not {self.what()} than GOOD "
                       f"({self.good.short}): {first['why']}. Nothing to bisect.")
@@ -264,14 +279,17 @@ class Bisect:
         return 0
 
     def what(self) -> str:
+        speedup = getattr(self.args, "speedup", False)
         if self.args.metric:
-            return f"less efficient ({self.args.metric})"
-        return "slower"
+            return f"{'more' if speedup else 'less'} efficient ({self.args.metric})"
+        return "faster" if speedup else "slower"
 
     def print_steps(self) -> None:
         lines = [f"# raylab bench --bisect {self.good.short}..{self.bad.short}", "",
                  f"Point `{' '.join(self.args.only)}`, {self.args.time} time"
-                 f"{', metric ' + self.args.metric if self.args.metric else ''}, threshold "
+                 f"{', metric ' + self.args.metric if self.args.metric else ''}"
+                 f"{', looking for a speed-up' if getattr(self.args, 'speedup', False) else ''}"
+                 f", threshold "
                  f"{units.sig(self.args.threshold)}, {self.args.rounds} rounds per step, "
                  f"{len(self.candidates)} commits after GOOD (first parents).", "",
                  "| step | commit | # | subject | verdict | measurement |",

@@ -4,7 +4,7 @@
                [--preset default] [--target raylab] [--cache-dir DIR] [--repo DIR] [--jobs N]
                [--budget FILE] [--alpha 0.05] [--time wall|kernel] [--resume | --force]
   raylab bench --bisect GOOD BAD SPEC --only POINT [--threshold 5] [--metric NAME
-               [--higher-is-better | --lower-is-better]] [-o DIR] [same options]
+               [--higher-is-better | --lower-is-better]] [--speedup] [-o DIR] [same options]
 
 `raylab bench` (cli/bench.cpp) runs this package as `python3 experiments/bench ARGS`, naming
 itself with `--raylab`. Each ref is a commit-ish of the repository (`--repo`, default: the one
@@ -41,6 +41,9 @@ def parser() -> argparse.ArgumentParser:
                            const="higher")
     direction.add_argument("--lower-is-better", dest="direction", action="store_const",
                            const="lower")
+    p.add_argument("--speedup", action="store_true",
+                   help="--bisect: the first commit that made the point faster (or more "
+                   "efficient) by more than --threshold")
     p.add_argument("--preset", default="default")
     p.add_argument("--target", default="raylab")
     p.add_argument("--cache-dir")
@@ -64,6 +67,8 @@ def main(argv: list[str]) -> int:
             raise BenchError("--resume and --force exclude each other")
         if args.bisect:
             return bisection.bisect_command(args)
+        if args.speedup:
+            raise BenchError("--speedup is for --bisect GOOD BAD")
         if args.metric or args.direction:
             raise BenchError("--metric and its direction are for --bisect (a bench compares "
                              "every metric against the budget)")

@@ -6,11 +6,13 @@ In a temporary clone of this repository the module makes its own history on top 
     c1       a README line (no code change)
     c2       cpu-baseline renders every frame six times (a real code change in the copy)
     c3       another README line
+    c4       cpu-baseline renders each frame once again (c2 undone: a speed-up)
     broken   (a branch off c3) a C++ file that does not compile
 
 and runs `raylab bench` on it: base against c2 exits 1 naming cpu-baseline's point (and not
 cpu-omp's); base against itself exits 0; `--bisect base c3` finds c2 and resumes from its state
-file; the broken ref exits 2 with the compiler's error while the other ref still runs; a dirty
+file; `--bisect c2 c4 --speedup` finds c4, and BAD no faster than GOOD exits 1; the broken
+ref exits 2 with the compiler's error while the other ref still runs; a dirty
 tree is refused for --bisect and measured as WORKTREE (its diff hash in the header).
 
 The builds go to one cache per module run (shared by the tests: base, c1, c2, c3, broken and
@@ -150,6 +152,8 @@ def history(tmp_path_factory):
     h.edit(VARIANTS, lambda t: t + f"\n{BROKEN_TOKEN}\n")
     h.commit("broken", "broken: does not compile")
     git(h.repo, "checkout", "-q", "bench-test")
+    git(h.repo, "checkout", h.commits["base"], "--", VARIANTS)
+    h.commit("c4", "c4: cpu-baseline renders each frame once again")
     with open(h.spec, "w", encoding="utf-8") as f:
         json.dump(SPEC, f)
     with open(h.budget, "w", encoding="utf-8") as f:
@@ -240,6 +244,28 @@ def test_bisect_finds_the_slow_commit_and_resumes(history):
     assert "resuming, 2 steps already measured" in p.stderr
     assert f"first slower commit: {c['c2']}" in p.stdout
     assert p.stderr.count("step 3:") == 1 and "step 1:" not in p.stderr
+
+
+def test_bisect_speedup_finds_the_commit_that_ended_the_slowdown(history):
+    h, c = history, history.commits
+    out = os.path.join(h.root, "bisect-speedup")
+    # c4 undoes c2: the point is 6x faster (-83%) than at c2; c3 is c2's code.
+    args = ["--bisect", c["c2"], c["c4"], h.spec, "--only", "variant=cpu-baseline", "--speedup",
+            "--threshold", "50", "-o", out, "--preset", "cpu", "--cache-dir", h.cache]
+    p = h.bench(*args)
+    assert p.returncode == 0
+    assert f"first faster commit: {c['c4']}" in p.stdout
+    state = load(os.path.join(out, "bisect.json"))
+    assert state["speedup"] is True
+    assert {s["commit"]: s["verdict"] for s in state["steps"]} == {c["c4"]: "bad",
+                                                                    c["c3"]: "good"}
+    assert "looking for a speed-up" in open(os.path.join(out, "bisect.md"),
+                                            encoding="utf-8").read()
+    # A slowdown is no speed-up: nothing to find.
+    p = h.bench("--bisect", c["base"], c["c3"], h.spec, "--only", "variant=cpu-baseline",
+                "--speedup", "--threshold", "50", "-o", os.path.join(h.root, "no-speedup"),
+                "--preset", "cpu", "--cache-dir", h.cache)
+    assert p.returncode == 1 and "is not faster than GOOD" in p.stdout
 
 
 def test_ref_that_does_not_compile_exits_2_and_says_why(history):
@@ -351,6 +377,7 @@ def test_durations_read_as_raylab_run_prints_them():
 class _Args:
     rounds, threshold, metric, direction, time, alpha, only, force = 1, 5, None, None, \
         "wall", 0.05, ["variant=x"], False
+    speedup = False
 
 
 def _search(tmp_path, monkeypatch, first_bad: int, skip: set[int],
@@ -432,3 +459,45 @@ def test_judge_time_and_metric_directions():
     args.metric = "achieved_occupancy"
     with pytest.raises(bisection.BenchError, match="no achieved_occupancy"):
         bisection.judge(args, fast, slow)
+
+
+def test_judge_with_speedup_looks_for_the_gain():
+    import raylab_results
+
+    def rec(samples, metrics=None):
+        raw = _record(samples)
+        raw["metrics"] = {"status": "ok", "values": {
+            k: {"value": v, "unit": u, "source": []} for k, (v, u) in (metrics or {}).items()}}
+        return raylab_results._record(0, raw)
+
+    args = _Args()
+    args.speedup = True
+    slow = rec([12.0, 12.1, 11.9, 12.0, 12.2, 11.8], {"gld_efficiency": (74.0, "%")})
+    fast = rec([10.0, 10.1, 9.9, 10.0, 10.2, 9.8], {"gld_efficiency": (80.0, "%")})
+    v = bisection.judge(args, slow, fast)                            # -17%, beyond noise
+    assert v["verdict"] == "bad" and "faster by more than 5" in v["why"]
+    assert bisection.judge(args, fast, slow)["verdict"] == "good"    # a slowdown is no gain
+    assert bisection.judge(args, slow, slow)["verdict"] == "good"
+    args.threshold = 25
+    v = bisection.judge(args, slow, fast)
+    assert v["verdict"] == "good" and "faster, but by less than 25" in v["why"]
+    args.threshold, args.metric = 5, "gld_efficiency"                   # +6 points
+    assert bisection.judge(args, slow, fast)["verdict"] == "bad"
+    assert bisection.judge(args, fast, slow)["verdict"] == "good"
+
+
+def test_a_state_from_before_speedup_resumes(tmp_path):
+    b = bisection.Bisect.__new__(bisection.Bisect)
+    b.args, b.out_dir = _Args(), str(tmp_path)
+    b.state_path = os.path.join(str(tmp_path), "bisect.json")
+    b.state = {"schema": bisection.STATE_SCHEMA, **{k: None for k in bisection.Bisect.KEYS},
+               "speedup": False, "steps": []}
+    old = {k: v for k, v in b.state.items() if k != "speedup"}
+    old["steps"] = [{"commit": "a" * 40, "verdict": "good"}]
+    with open(b.state_path, "w", encoding="utf-8") as f:
+        json.dump(old, f)
+    b.restore()
+    assert len(b.state["steps"]) == 1
+    b.state["speedup"] = True  # but a slowdown's state is not a speed-up's
+    with pytest.raises(bisection.BenchError, match="speedup"):
+        b.restore()
