@@ -90,3 +90,20 @@ def test_unusable_input_exits_2_naming_the_file(tmp_path, content):
     p = subprocess.run([sys.executable, SCRIPT, str(path)], capture_output=True, text=True)
     assert p.returncode == 2
     assert str(path) in p.stderr
+
+
+def test_the_spec_covers_every_shipped_scene():
+    # "Specialising is a gain on every shipped scene": a scene added to scenes/ must be added to
+    # experiments/specs/specialisation.json too, or the claim silently stops covering it.
+    import glob
+    import os
+    import re
+
+    from conftest import ROOT
+    with open(os.path.join(ROOT, "experiments", "specs", "specialisation.json"),
+              encoding="utf-8") as f:
+        text = re.sub(r"^\s*//.*$", "", f.read(), flags=re.M)  # the spec's // comments
+    listed = {s["file"] for s in json.loads(text)["scenes"] if "file" in s}
+    shipped = {os.path.relpath(p, ROOT) for pattern in ("scenes/*.json", "scenes/hard/*.json")
+               for p in glob.glob(os.path.join(ROOT, pattern))}
+    assert shipped - listed == set(), "scenes missing from specialisation.json"
