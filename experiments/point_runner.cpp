@@ -6,6 +6,7 @@
 #include <filesystem>
 #include <fstream>
 #include <memory>
+#include <optional>
 #include <thread>
 
 #include "experiments/references.h"
@@ -171,166 +172,276 @@ void stall_if_asked(const Point& p, const PointContext& ctx) {
   throw PointInterrupted{};
 }
 
-json run_point(const Point& p, PointContext& ctx) {
-  NvtxRange range("point " + p.label(ctx.spec));
-  stall_if_asked(p, ctx);
-  json rec = empty_record(ctx.spec, p);
-  const StoppingRule& rule = ctx.spec.repetitions;
-  std::vector<double> wall_ms, kernel_ms;
-  int warmups_done = 0;
-  std::string stop_reason;
-  bool cuda = false;
-  uint64_t rays = 0;
+// One point from its scene to its record, in three phases so that the frames of several
+// points can take turns (PointRunner::run_interleaved): begin (scene, renderer, prepare,
+// warm-ups), measure_once (one timed frame, until the stopping rule says stop), finish (timing,
+// metrics, source profile, error against the references, the kept image). A failure in any
+// phase fails the point, not the run: its record says why and keeps the runs it has.
+class PointExecution {
+ public:
+  // `own_clock`: the stopping rule's time is this point's own frames (warm-ups and measured),
+  // not the time since it began, which under interleaving holds the other points' frames too.
+  PointExecution(const Point& p, PointContext& ctx, bool own_clock)
+      : p_(p),
+        ctx_(ctx),
+        rule_(ctx.spec.repetitions),
+        own_clock_(own_clock),
+        rec_(empty_record(ctx.spec, p)) {}
 
-  auto fill_timing = [&] {
-    if (warmups_done == 0 && wall_ms.empty()) return;
-    json timing = {{"warmup_runs", warmups_done},
-                   {"runs", wall_ms.size()},
-                   {"wall_ms", wall_ms},
-                   {"wall_ms_stats", stats_json(wall_ms)},
-                   {"stop_reason", stop_reason}};
-    // Only where there are kernel times: readers take an empty list as a broken record.
-    if (!kernel_ms.empty()) {
-      timing["kernel_ms"] = kernel_ms;
-      timing["kernel_ms_stats"] = stats_json(kernel_ms);
-    }
-    rec["timing"] = timing;
-    if (wall_ms.empty()) return;
-    rec["rays"] = rays;
-    bool use_kernel = cuda && kernel_ms.size() == wall_ms.size();
-    double median_ms = compute_stats(use_kernel ? kernel_ms : wall_ms).median;
-    rec["rays_per_second"] = median_ms > 0 ? double(rays) / (median_ms / 1000) : 0.0;
-  };
+  bool measuring() const { return measuring_; }
 
-  try {
-    const VariantInfo& info = Registry::instance().get(p.variant);
-    cuda = info.device == Device::Cuda;
-    rec["device"] = cuda ? "cuda" : "cpu";
-    if (cuda && !ctx.gpu_name.empty()) rec["gpu"] = ctx.gpu_name;
-    bool scene_changed = false;
-    double scene_ms = -1;
-    const Scene& scene = ctx.scenes.get(p, scene_changed, scene_ms);
-    if (scene_ms >= 0) rec["scene_ms"] = scene_ms;
-    if (scene_changed) ctx.references.forget_in_memory();
-    rec["scene_features"] = describe_features(scene.features());
-    check_supported(info, scene, p.settings);
+  void begin() {
+    stall_if_asked(p_, ctx_);
+    guarded([&] {
+      const VariantInfo& info = Registry::instance().get(p_.variant);
+      cuda_ = info.device == Device::Cuda;
+      rec_["device"] = cuda_ ? "cuda" : "cpu";
+      if (cuda_ && !ctx_.gpu_name.empty()) rec_["gpu"] = ctx_.gpu_name;
+      bool scene_changed = false;
+      double scene_ms = -1;
+      scene_ = &ctx_.scenes.get(p_, scene_changed, scene_ms);
+      if (scene_ms >= 0) rec_["scene_ms"] = scene_ms;
+      if (scene_changed) ctx_.references.forget_in_memory();
+      rec_["scene_features"] = describe_features(scene_->features());
+      check_supported(info, *scene_, p_.settings);
 
-    std::unique_ptr<Renderer> renderer = info.create();
-    auto prepare_start = Clock::now();
-    renderer->prepare(scene, p.settings);
-    rec["prepare_ms"] = ms_since(prepare_start);
-    const PrepareStats prepared = renderer->prepare_stats();
-    if (!prepared.accel.empty())
-      rec["accel"] = {{"builder", prepared.accel},
-                      {"build_ms", prepared.accel_build_ms},
-                      {"nodes", prepared.accel_nodes},
-                      {"bytes", prepared.accel_bytes}};
-    if (!prepared.kernel.empty()) rec["kernel"] = prepared.kernel;
+      renderer_ = info.create();
+      auto prepare_start = Clock::now();
+      renderer_->prepare(*scene_, p_.settings);
+      rec_["prepare_ms"] = ms_since(prepare_start);
+      const PrepareStats prepared = renderer_->prepare_stats();
+      if (!prepared.accel.empty())
+        rec_["accel"] = {{"builder", prepared.accel},
+                         {"build_ms", prepared.accel_build_ms},
+                         {"nodes", prepared.accel_nodes},
+                         {"bytes", prepared.accel_bytes}};
+      if (!prepared.kernel.empty()) rec_["kernel"] = prepared.kernel;
 
-    Image image;
-    auto point_start = Clock::now();
-    auto elapsed_s = [&] { return ms_since(point_start) / 1000; };
-    auto render_once = [&](bool measured) {
-      if (stop_requested(ctx)) throw PointInterrupted{};
-      auto start = Clock::now();
-      RenderStats stats = renderer->render(image);
-      double wall = ms_since(start);
-      rays = stats.rays;
-      if (!measured) return wall;
-      wall_ms.push_back(wall);
-      if (stats.kernel_ms >= 0) kernel_ms.push_back(stats.kernel_ms);
-      return wall;
-    };
-
-    double last_run_s = 0;
-    for (int i = 0; i < rule.warmup_runs; ++i) {
-      last_run_s = render_once(false) / 1000;
-      ++warmups_done;
-      if (i + 1 < rule.warmup_runs && elapsed_s() + last_run_s > rule.max_time_s) break;
-    }
-    while (true) {
-      // Noise is judged on the kernel time where the variant reports one.
-      const std::vector<double>& judged =
-          cuda && !kernel_ms.empty() && kernel_ms.size() == wall_ms.size() ? kernel_ms : wall_ms;
-      double next_s = wall_ms.empty() ? last_run_s : compute_stats(wall_ms).mean / 1000;
-      StopDecision decision = should_stop(rule, judged, elapsed_s(), next_s);
-      if (decision.stop) {
-        stop_reason = decision.reason;
-        if (decision.timed_out) throw std::runtime_error(decision.reason);
-        break;
+      point_start_ = Clock::now();
+      for (int i = 0; i < rule_.warmup_runs; ++i) {
+        last_run_s_ = render_once(false) / 1000;
+        ++warmups_done_;
+        if (i + 1 < rule_.warmup_runs && elapsed_s() + last_run_s_ > rule_.max_time_s) break;
       }
-      render_once(true);
-    }
-    fill_timing();
+      measuring_ = true;
+      decide();
+    });
+  }
 
-    if (!ctx.spec.metrics.empty()) {
+  void measure_once() {
+    guarded([&] {
+      render_once(true);
+      decide();
+    });
+  }
+
+  json finish() {
+    fill_timing();
+    if (rec_["status"] == "failed" || !renderer_) return rec_;
+    guarded([&] { measure_after(); });
+    return rec_;
+  }
+
+ private:
+  // Runs a phase; a failure fails the point (its timing kept), a stop request propagates.
+  template <class Phase>
+  void guarded(Phase&& phase) {
+    try {
+      phase();
+    } catch (const PointInterrupted&) {
+      throw;
+    } catch (const std::exception& e) {
+      fail(e.what());
+    } catch (...) {
+      fail("unknown error (not a std::exception)");
+    }
+  }
+
+  void fail(const std::string& why) {
+    measuring_ = false;
+    rec_["status"] = "failed";
+    rec_["error"] = one_line(why);
+  }
+
+  double elapsed_s() const { return own_clock_ ? own_ms_ / 1000 : ms_since(point_start_) / 1000; }
+
+  double render_once(bool measured) {
+    if (stop_requested(ctx_)) throw PointInterrupted{};
+    auto start = Clock::now();
+    RenderStats stats = renderer_->render(image_);
+    double wall = ms_since(start);
+    own_ms_ += wall;
+    rays_ = stats.rays;
+    if (!measured) return wall;
+    if (group_start_)
+      run_start_s_.push_back(std::chrono::duration<double>(start - *group_start_).count());
+    wall_ms_.push_back(wall);
+    if (stats.kernel_ms >= 0) kernel_ms_.push_back(stats.kernel_ms);
+    return wall;
+  }
+
+  // The stopping rule after the last frame: stop measuring, fail on a timeout, or go on.
+  void decide() {
+    // Noise is judged on the kernel time where the variant reports one.
+    const std::vector<double>& judged =
+        cuda_ && !kernel_ms_.empty() && kernel_ms_.size() == wall_ms_.size() ? kernel_ms_
+                                                                             : wall_ms_;
+    double next_s = wall_ms_.empty() ? last_run_s_ : compute_stats(wall_ms_).mean / 1000;
+    StopDecision decision = should_stop(rule_, judged, elapsed_s(), next_s);
+    if (!decision.stop) return;
+    measuring_ = false;
+    stop_reason_ = decision.reason;
+    if (decision.timed_out) throw std::runtime_error(decision.reason);
+  }
+
+  void fill_timing() {
+    if (warmups_done_ == 0 && wall_ms_.empty()) return;
+    json timing = {{"warmup_runs", warmups_done_},
+                   {"runs", wall_ms_.size()},
+                   {"wall_ms", wall_ms_},
+                   {"wall_ms_stats", stats_json(wall_ms_)},
+                   {"stop_reason", stop_reason_}};
+    // Only where there are kernel times: readers take an empty list as a broken record.
+    if (!kernel_ms_.empty()) {
+      timing["kernel_ms"] = kernel_ms_;
+      timing["kernel_ms_stats"] = stats_json(kernel_ms_);
+    }
+    if (group_start_) {
+      timing["interleaved_with"] = interleaved_with_;
+      timing["run_start_s"] = run_start_s_;
+    }
+    rec_["timing"] = timing;
+    if (wall_ms_.empty()) return;
+    rec_["rays"] = rays_;
+    bool use_kernel = cuda_ && kernel_ms_.size() == wall_ms_.size();
+    double median_ms = compute_stats(use_kernel ? kernel_ms_ : wall_ms_).median;
+    rec_["rays_per_second"] = median_ms > 0 ? double(rays_) / (median_ms / 1000) : 0.0;
+  }
+
+  // What follows the timed frames: metrics, source profile, references, the kept image.
+  void measure_after() {
+    if (!ctx_.spec.metrics.empty()) {
       Image scratch;
-      auto work = [&] { renderer->render(scratch); };
+      auto work = [&] { renderer_->render(scratch); };
       try {
-        if (cuda) {
-          rec["metrics"] = to_json(collect_gpu_metrics(
-              ctx.spec.metrics, work, {parse_cache_control(ctx.spec.metrics_cache_control)}));
+        if (cuda_) {
+          rec_["metrics"] = to_json(collect_gpu_metrics(
+              ctx_.spec.metrics, work, {parse_cache_control(ctx_.spec.metrics_cache_control)}));
         } else {
-          rec["metrics"] = {{"status", "unavailable"},
-                            {"reason", "CPU variant: the GPU metrics do not apply"},
-                            {"cpu", to_json(measure_cpu(work))}};
+          rec_["metrics"] = {{"status", "unavailable"},
+                             {"reason", "CPU variant: the GPU metrics do not apply"},
+                             {"cpu", to_json(measure_cpu(work))}};
         }
       } catch (const std::exception& e) {
-        rec["metrics"] = {{"status", "unavailable"}, {"reason", one_line(e.what())}};
+        rec_["metrics"] = {{"status", "unavailable"}, {"reason", one_line(e.what())}};
       }
     }
 
-    if (ctx.spec.source_profile) record_source_profile(p, ctx, cuda, *renderer, rec);
+    if (ctx_.spec.source_profile) record_source_profile(p_, ctx_, cuda_, *renderer_, rec_);
 
     std::vector<std::string> reference_errors;
     auto measure_error = [&](const char* field, const ReferenceImage& ref) {
-      if (ref.rendered_now && ctx.note)
-        ctx.note("rendered a reference in " + std::to_string(int(ref.render_ms)) + " ms");
+      if (ref.rendered_now && ctx_.note)
+        ctx_.note("rendered a reference in " + std::to_string(int(ref.render_ms)) + " ms");
       if (!ref.image) {
         reference_errors.push_back(ref.error);
         return;
       }
       try {
-        rec[field] = error_json(compare_images(image, *ref.image));
+        rec_[field] = error_json(compare_images(image_, *ref.image));
       } catch (const std::exception& e) {  // e.g. the variant drew another size
         reference_errors.push_back(std::string(field) + ": " + e.what());
       }
     };
-    std::string key = scene_key(ctx.spec, p);
-    if (ctx.spec.references.same_seed) {
-      if (stop_requested(ctx)) throw PointInterrupted{};
-      measure_error("error_vs_same_seed", ctx.references.same_seed(key, scene, p.settings));
+    std::string key = scene_key(ctx_.spec, p_);
+    if (ctx_.spec.references.same_seed) {
+      if (stop_requested(ctx_)) throw PointInterrupted{};
+      measure_error("error_vs_same_seed", ctx_.references.same_seed(key, *scene_, p_.settings));
     }
-    if (ctx.spec.references.converged) {
-      if (stop_requested(ctx)) throw PointInterrupted{};
-      measure_error("error_vs_converged", ctx.references.converged(key, scene, p.settings));
+    if (ctx_.spec.references.converged) {
+      if (stop_requested(ctx_)) throw PointInterrupted{};
+      measure_error("error_vs_converged", ctx_.references.converged(key, *scene_, p_.settings));
     }
     if (!reference_errors.empty()) {
       std::string joined;
       for (const auto& e : reference_errors) joined += (joined.empty() ? "" : "; ") + e;
-      rec["reference_error"] = one_line(joined);
+      rec_["reference_error"] = one_line(joined);
     }
 
-    if (ctx.spec.images.keep) {
+    if (ctx_.spec.images.keep) {
       namespace fs = std::filesystem;
-      fs::create_directories(ctx.images_dir);
+      fs::create_directories(ctx_.images_dir);
       fs::path file =
-          fs::path(ctx.images_dir) / (file_name_from_id(p.id) + "." + ctx.spec.images.format);
-      write_image(image, file.string());
-      rec["image"] = fs::relative(file, ctx.results_dir).string();
+          fs::path(ctx_.images_dir) / (file_name_from_id(p_.id) + "." + ctx_.spec.images.format);
+      write_image(image_, file.string());
+      rec_["image"] = fs::relative(file, ctx_.results_dir).string();
     }
-  } catch (const PointInterrupted&) {
-    throw;
-  } catch (const std::exception& e) {
-    rec["status"] = "failed";
-    rec["error"] = one_line(e.what());
-    fill_timing();
-  } catch (...) {
-    rec["status"] = "failed";
-    rec["error"] = "unknown error (not a std::exception)";
-    fill_timing();
   }
-  return rec;
+
+ public:
+  // Under interleaving: the other variants that took turns with it, and when the group began
+  // (each measured frame's start is recorded from it).
+  std::vector<std::string> interleaved_with_;
+  std::optional<Clock::time_point> group_start_;
+
+ private:
+  const Point& p_;
+  PointContext& ctx_;
+  const StoppingRule& rule_;
+  const bool own_clock_;
+  json rec_;
+  bool cuda_ = false, measuring_ = false;
+  const Scene* scene_ = nullptr;
+  std::unique_ptr<Renderer> renderer_;
+  Image image_;
+  std::vector<double> wall_ms_, kernel_ms_, run_start_s_;
+  int warmups_done_ = 0;
+  std::string stop_reason_;
+  uint64_t rays_ = 0;
+  double last_run_s_ = 0, own_ms_ = 0;
+  Clock::time_point point_start_ = Clock::now();
+};
+
+json run_point(const Point& p, PointContext& ctx) {
+  NvtxRange range("point " + p.label(ctx.spec));
+  PointExecution run(p, ctx, /*own_clock=*/false);
+  run.begin();
+  while (run.measuring()) run.measure_once();
+  return run.finish();
+}
+
+// The points' frames in turns: each begins (its warm-ups), then one measured frame of each
+// point still measuring per round, until every point's stopping rule has stopped it; then each
+// finishes in order. A drift of the machine (load, clocks, heat) falls on all of them alike.
+std::vector<json> run_points_interleaved(const std::vector<const Point*>& points,
+                                         PointContext& ctx) {
+  std::vector<std::unique_ptr<PointExecution>> runs;
+  const Clock::time_point group_start = Clock::now();
+  for (const Point* p : points) {
+    runs.push_back(std::make_unique<PointExecution>(*p, ctx, /*own_clock=*/true));
+    runs.back()->group_start_ = group_start;
+    for (const Point* other : points)
+      if (other != p) runs.back()->interleaved_with_.push_back(other->variant);
+  }
+  for (size_t i = 0; i < runs.size(); ++i) {
+    NvtxRange range("point " + points[i]->label(ctx.spec) + " begin");
+    runs[i]->begin();
+  }
+  for (bool any = true; any;) {
+    any = false;
+    for (size_t i = 0; i < runs.size(); ++i) {
+      if (!runs[i]->measuring()) continue;
+      NvtxRange range("point " + points[i]->label(ctx.spec));
+      runs[i]->measure_once();
+      any = true;
+    }
+  }
+  std::vector<json> records;
+  for (size_t i = 0; i < runs.size(); ++i) {
+    NvtxRange range("point " + points[i]->label(ctx.spec) + " finish");
+    records.push_back(runs[i]->finish());
+  }
+  return records;
 }
 
 }  // namespace
@@ -403,6 +514,10 @@ PointRunner::~PointRunner() = default;
 
 json PointRunner::run(const Point& point) {
   return run_point(point, state_->ctx);
+}
+
+std::vector<json> PointRunner::run_interleaved(const std::vector<const Point*>& points) {
+  return run_points_interleaved(points, state_->ctx);
 }
 
 }  // namespace raylab

@@ -9,6 +9,7 @@
 #include <memory>
 #include <nlohmann/json.hpp>
 #include <string>
+#include <vector>
 
 #include "experiments/spec.h"
 #include "experiments/sweep.h"
@@ -45,6 +46,11 @@ class PointRunner {
   // The point's record; a failure is a record with status "failed", not an exception. Throws
   // PointInterrupted only.
   nlohmann::json run(const Point& point);
+
+  // Points that share their scene and settings (differing by variant): their measured frames
+  // in turns, one each per round, each point under its own stopping rule, the rule's time
+  // being the point's own frames (spec repetitions.interleave). Records in the points' order.
+  std::vector<nlohmann::json> run_interleaved(const std::vector<const Point*>& points);
 
  private:
   struct State;

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <chrono>
 #include <filesystem>
+#include <map>
 #include <optional>
 #include <set>
 #include <stdexcept>
@@ -97,6 +98,10 @@ Plan make_plan(const ExperimentSpec& spec, const RunOptions& options) {
       plan.warnings.push_back("reference variant '" + v +
                               "' is not in this build: its error will not be measured");
 
+  if (spec.repetitions.interleave && !options.devices.empty())
+    plan.warnings.push_back(
+        "repetitions.interleave: each worker runs its points one after the other (the points "
+        "that take turns must run in one process)");
   if (options.resume && !options.results_path.empty() && results_exist(options.results_path)) {
     ResultsFile previous = read_results(options.results_path);
     plan.previous_header = previous.header;
@@ -154,7 +159,28 @@ json make_results_header(const ExperimentSpec& spec) {
 
 namespace {
 
-// Every point in this process, one after the other.
+// The points still to run, as the groups that run together: with repetitions.interleave the
+// points that share everything but the variant (in the order of their first point, so a
+// scene's points stay together), else each point alone.
+std::vector<std::vector<size_t>> run_groups(const ExperimentSpec& spec, const Plan& plan) {
+  std::vector<std::vector<size_t>> groups;
+  std::map<std::string, size_t> by_settings;
+  for (size_t i = 0; i < plan.points.size(); ++i) {
+    if (plan.done[i]) continue;
+    if (!spec.repetitions.interleave) {
+      groups.push_back({i});
+      continue;
+    }
+    json params = plan.points[i].params(spec);
+    params.erase("variant");
+    auto [it, fresh] = by_settings.try_emplace(params.dump(), groups.size());
+    if (fresh) groups.emplace_back();
+    groups[it->second].push_back(i);
+  }
+  return groups;
+}
+
+// Every point in this process, one after the other, or a group's points in turns.
 RunSummary run_points_here(const ExperimentSpec& spec, const Plan& plan, const RunOptions& options,
                            const ProgressEvents& events, ResultsWriter& writer,
                            const std::string& gpu_name) {
@@ -162,26 +188,35 @@ RunSummary run_points_here(const ExperimentSpec& spec, const Plan& plan, const R
   RunProgress progress(spec, plan);
   RunSummary summary;
   summary.skipped = progress.done();
-  for (size_t i = 0; i < plan.points.size(); ++i) {
-    if (plan.done[i]) continue;
+  for (const std::vector<size_t>& group : run_groups(spec, plan)) {
     if (options.stop_requested && *options.stop_requested) {
       summary.interrupted = true;
       break;
     }
-    if (events.point_started) events.point_started(progress.starting(i, ""));
-    auto point_start = Clock::now();
-    json record;
+    for (size_t i : group)
+      if (events.point_started) events.point_started(progress.starting(i, ""));
+    auto group_start = Clock::now();
+    std::vector<json> records;
     try {
-      record = runner.run(plan.points[i]);
+      if (group.size() == 1) {
+        records.push_back(runner.run(plan.points[group[0]]));
+      } else {
+        std::vector<const Point*> points;
+        for (size_t i : group) points.push_back(&plan.points[i]);
+        records = runner.run_interleaved(points);
+      }
     } catch (const PointInterrupted&) {
       summary.interrupted = true;
       break;
     }
-    writer.append(record);
-    ++summary.ran;
-    if (record["status"] == "failed") ++summary.failed;
-    Progress p = progress.finished(i, ms_since(point_start) / 1000, "");
-    if (events.point_finished) events.point_finished(p, record);
+    const double seconds = ms_since(group_start) / 1000 / double(group.size());
+    for (size_t k = 0; k < group.size(); ++k) {
+      writer.append(records[k]);
+      ++summary.ran;
+      if (records[k]["status"] == "failed") ++summary.failed;
+      Progress p = progress.finished(group[k], seconds, "");
+      if (events.point_finished) events.point_finished(p, records[k]);
+    }
   }
   return summary;
 }

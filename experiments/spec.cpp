@@ -294,9 +294,9 @@ void parse_repetitions(const Parser& p, const json& j, StoppingRule& rule) {
     return;
   }
   if (!j.is_object()) p.fail(field, "expected an object (or a fixed run count)");
-  p.check_keys(
-      j, field,
-      {"warmup_runs", "min_runs", "max_runs", "min_time_s", "target_rel_noise", "max_time_s"});
+  p.check_keys(j, field,
+               {"warmup_runs", "min_runs", "max_runs", "min_time_s", "target_rel_noise",
+                "max_time_s", "interleave"});
   auto get_int = [&](const char* key, int& target, int64_t min) {
     if (j.contains(key)) target = int(p.integer(j[key], Parser::join(field, key), min, 1'000'000));
   };
@@ -311,6 +311,11 @@ void parse_repetitions(const Parser& p, const json& j, StoppingRule& rule) {
   get_num("min_time_s", rule.min_time_s);
   get_num("target_rel_noise", rule.target_rel_noise);
   get_num("max_time_s", rule.max_time_s);
+  if (j.contains("interleave")) {
+    if (!j["interleave"].is_boolean())
+      p.fail(Parser::join(field, "interleave"), "expected true or false");
+    rule.interleave = j["interleave"].get<bool>();
+  }
   if (rule.max_runs < rule.min_runs)
     p.fail("repetitions.max_runs", "smaller than min_runs (" + std::to_string(rule.min_runs) + ")");
   if (rule.max_time_s <= 0) p.fail("repetitions.max_time_s", "must be positive");

@@ -18,6 +18,10 @@ struct StoppingRule {
   double min_time_s = 0.5;         // measured time summed over the runs
   double target_rel_noise = 0.05;  // stddev / mean of the samples
   double max_time_s = 60;          // per point: warm-up and measured runs together
+  // The points that differ only by variant take their measured frames in turns (one each a
+  // round, each under its own rule, whose time is then its own frames), so that a drift of
+  // the machine falls on all of them (raylab run, experiments/README.md).
+  bool interleave = false;
 };
 
 struct SampleStats {

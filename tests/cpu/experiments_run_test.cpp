@@ -2,6 +2,7 @@
 // resumed, a stop by SIGINT, and failing points that are recorded while the rest still run.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <filesystem>
 #include <fstream>
 #include <map>
@@ -207,6 +208,61 @@ TEST_F(RunTest, RefusedScenesAndTimeoutsAreFailedRecords) {
       EXPECT_EQ(r["timing"]["warmup_runs"], 1);
       EXPECT_EQ(r["timing"]["runs"], 0);
     }
+  }
+}
+
+TEST_F(RunTest, InterleavedVariantsTakeTheirFramesInTurns) {
+  // repetitions.interleave: at each setting the variants' measured frames alternate, one each
+  // a round, each point under its own stopping rule (4 runs here). A point that fails leaves
+  // the others taking turns: depth 40 is refused by every variant (UnsupportedScene), and
+  // cuda-bvh fails where there is no GPU (it takes its turns where there is one).
+  std::string spec = write_spec("i.json", R"({"name": "interleave",
+    "scenes": {"generator": "paper-random", "spheres": 20},
+    "axes": {"variant": ["cpu-baseline", "cpu-omp", "cuda-bvh"], "resolution": "32x18",
+             "spp": [1, 2], "depth": [3, 40]},
+    "repetitions": {"warmup_runs": 1, "min_runs": 4, "max_runs": 4, "min_time_s": 0,
+                    "target_rel_noise": 1, "max_time_s": 30, "interleave": true},
+    "references": false})");
+  std::string results = (dir_ / "i.out.json").string();
+  ASSERT_EQ(run({"run", spec, "-o", results}), 0) << log();
+  ResultsFile f = read_results(results);
+  ASSERT_EQ(f.records.size(), 12u);
+  // Per setting (the id without its variant): the live variants' frame starts, in time order.
+  std::map<std::string, std::vector<std::pair<double, std::string>>> starts;
+  std::map<std::string, size_t> live;
+  for (const json& r : f.records) {
+    SCOPED_TRACE(r["id"].get<std::string>());
+    const std::string variant = r["params"]["variant"];
+    std::string setting = r["id"].get<std::string>();
+    setting.replace(setting.find("variant=" + variant), 8 + variant.size(), "variant=*");
+    if (r["params"]["depth"] == 40 || r["status"] == "failed") {
+      EXPECT_EQ(r["status"], "failed");
+      if (r["params"]["depth"] == 40)
+        EXPECT_NE(r["error"].get<std::string>().find("depth"), std::string::npos) << r["error"];
+      else
+        EXPECT_EQ(variant, "cuda-bvh") << r["error"];
+      continue;
+    }
+    EXPECT_EQ(r["timing"]["runs"], 4);
+    EXPECT_EQ(r["timing"]["stop_reason"], "max runs reached");
+    const auto others = r["timing"]["interleaved_with"].get<std::vector<std::string>>();
+    EXPECT_EQ(others.size(), 2u);
+    EXPECT_EQ(std::count(others.begin(), others.end(), variant), 0);
+    ++live[setting];
+    for (double t : r["timing"]["run_start_s"].get<std::vector<double>>())
+      starts[setting].push_back({t, variant});
+  }
+  ASSERT_EQ(starts.size(), 2u);  // depth 3 at spp 1 and 2
+  for (auto& [setting, frames] : starts) {
+    SCOPED_TRACE(setting);
+    const size_t n = live[setting];
+    ASSERT_GE(n, 2u);
+    std::sort(frames.begin(), frames.end());
+    ASSERT_EQ(frames.size(), 4 * n);
+    // Round k holds one frame of each live variant, always in the same order.
+    for (size_t k = 1; k < 4; ++k)
+      for (size_t v = 0; v < n; ++v)
+        EXPECT_EQ(frames[k * n + v].second, frames[v].second) << "round " << k;
   }
 }
 

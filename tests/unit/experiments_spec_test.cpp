@@ -172,6 +172,9 @@ TEST(ExperimentSpec, ErrorsNameTheFileAndTheField) {
       {R"({"name": "x", )" + base +
            R"(, "axes": {"variant": "a"}, "repetitions": {"min_runs": 5, "max_runs": 2}})",
        "t.json: repetitions.max_runs: smaller than min_runs"},
+      {R"({"name": "x", )" + base +
+           R"(, "axes": {"variant": "a"}, "repetitions": {"interleave": "yes"}})",
+       "t.json: repetitions.interleave: expected true or false"},
       {R"({"name": "x", )" + base + R"(, "axes": {"variant": "a"}, "metrics": "no_such_metric"})",
        "t.json: metrics: "},
       {R"({"name": "x", )" + base +
