@@ -259,7 +259,7 @@ SPEC
     accuracy-prebuilt) [ -x .prebuilt/raylab_tests_gpu ] ||
         { echo "no .prebuilt/raylab_tests_gpu: scripts/make-device-prebuilt.sh --tests"; return 1; }
       .prebuilt/raylab_tests_gpu --gtest_brief=1 \
-        --gtest_filter='*SpawningCase*:*LightOnTheSurface*:*CudaAgreement*:*CudaReference*' ;;
+        --gtest_filter='*SpawningCase*:*LightOnTheSurface*:*CudaAgreement*:*CudaReference*:*Lbvh*' ;;
     source-tests-prebuilt) [ -x .prebuilt/raylab_tests_gpu ] ||
         { echo "no .prebuilt/raylab_tests_gpu: scripts/make-device-prebuilt.sh --tests"; return 1; }
       RAYLAB_TEST_BINARY=$PWD/.prebuilt/raylab .prebuilt/raylab_tests_gpu \
