@@ -211,16 +211,7 @@ run_step() {  # name, directory for its logs
         --ref "${BENCH_BEFORE:-c796f8b}" --ref "${BENCH_AFTER:-0a9792b}" --preset gpu \
         --repo "$repo" -o "$dir/bench-table2" --force ;;
     bisect-iterative) ensure_raylab "$dir" && bench_repo a6d9560 || return 1
-      # paper-table2's point, without the reference image (the older commits render it brute
-      # force in fp64) and without kept images: the kernel time is all the bisect judges.
-      cat >"$dir/bisect-iterative-spec.json" <<'SPEC'
-{"name": "paper-table2-bisect",
- "scenes": [{"generator": "paper-random", "name": "paper-random", "spheres": 1000, "seed": 1}],
- "axes": {"variant": "cuda-iterative", "resolution": "1280x720", "spp": 5, "depth": 5, "seed": 1},
- "repetitions": {"warmup_runs": 1, "min_runs": 10, "max_runs": 200, "min_time_s": 1,
-                 "target_rel_noise": 0.02, "max_time_s": 60},
- "metrics": "none", "references": false, "images": false}
-SPEC
+      paper_point_spec cuda-iterative >"$dir/bisect-iterative-spec.json"
       # Outside $dir, so that a step cut off at its limit resumes in the next call while the
       # machine (and its build cache) is still held.
       local bisect_dir=${BISECT_DIR:-/tmp/raylab-bisect-iterative} rc
@@ -231,18 +222,10 @@ SPEC
       cp "$bisect_dir"/bisect.json "$bisect_dir"/bisect.md "$dir"/ 2>/dev/null
       return $rc ;;
     bisect-specialisation) ensure_raylab "$dir" && bench_repo 73a4e0a || return 1
-      # The paper point on cuda-bvh (the specialised kernel), kernel time only; a commit is
-      # "bad" (has the change) when its kernel is faster than a6d9560's by more than 20%: the
-      # loss was 10.25 -> 5.22 ms, the general kernel moving 2% meanwhile.
-      sed 's/"cuda-iterative"/"cuda-bvh"/; s/paper-table2-bisect/paper-bvh-bisect/' \
-        <<'SPEC' >"$dir/bisect-specialisation-spec.json"
-{"name": "paper-table2-bisect",
- "scenes": [{"generator": "paper-random", "name": "paper-random", "spheres": 1000, "seed": 1}],
- "axes": {"variant": "cuda-iterative", "resolution": "1280x720", "spp": 5, "depth": 5, "seed": 1},
- "repetitions": {"warmup_runs": 1, "min_runs": 10, "max_runs": 200, "min_time_s": 1,
-                 "target_rel_noise": 0.02, "max_time_s": 60},
- "metrics": "none", "references": false, "images": false}
-SPEC
+      # cuda-bvh (the specialised kernel): a commit is "bad" (has the change) when its kernel
+      # is faster than a6d9560's by more than 20%: the loss was 10.25 -> 5.22 ms, the general
+      # kernel moving 2% meanwhile.
+      paper_point_spec cuda-bvh >"$dir/bisect-specialisation-spec.json"
       local bisect_dir=${BISECT_DIR:-/tmp/raylab-bisect-specialisation} rc
       "$bin" bench --bisect "${BISECT_GOOD:-a6d9560}" "${BISECT_BAD:-73a4e0a}" \
         "$dir/bisect-specialisation-spec.json" --only variant=cuda-bvh --time kernel --speedup \
@@ -307,6 +290,20 @@ ensure_raylab() {
 
 # The repository whose commits raylab bench builds: a clone (clean, as --bisect wants it) of
 # this checkout's history when it has commit $1, else of the carried bundle. Sets repo.
+# paper-table2's point on one variant for a bisect: without the reference image (the older
+# commits render it brute force in fp64) and without kept images, since the kernel time is all
+# a bisect judges.
+paper_point_spec() {  # variant
+  cat <<SPEC
+{"name": "paper-table2-bisect",
+ "scenes": [{"generator": "paper-random", "name": "paper-random", "spheres": 1000, "seed": 1}],
+ "axes": {"variant": "$1", "resolution": "1280x720", "spp": 5, "depth": 5, "seed": 1},
+ "repetitions": {"warmup_runs": 1, "min_runs": 10, "max_runs": 200, "min_time_s": 1,
+                 "target_rel_noise": 0.02, "max_time_s": 60},
+ "metrics": "none", "references": false, "images": false}
+SPEC
+}
+
 bench_repo() {
   repo=/tmp/raylab-bench-repo
   git -C "$repo" rev-parse --verify -q "$1^{commit}" >/dev/null 2>&1 && return 0

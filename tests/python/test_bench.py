@@ -431,15 +431,17 @@ def test_search_with_a_good_bad_has_nothing_to_find(tmp_path, monkeypatch):
     assert code == 1 and measured == [8]
 
 
-def test_judge_time_and_metric_directions():
+def _judged_record(samples, metrics=None):
+    """A record of these wall-time samples and metrics ({name: (value, unit)}), as loaded."""
     import raylab_results
+    raw = _record(samples)
+    raw["metrics"] = {"status": "ok", "values": {
+        k: {"value": v, "unit": u, "source": []} for k, (v, u) in (metrics or {}).items()}}
+    return raylab_results._record(0, raw)
 
-    def rec(samples, metrics=None):
-        raw = _record(samples)
-        raw["metrics"] = {"status": "ok", "values": {
-            k: {"value": v, "unit": u, "source": []} for k, (v, u) in (metrics or {}).items()}}
-        return raylab_results._record(0, raw)
 
+def test_judge_time_and_metric_directions():
+    rec = _judged_record
     args = _Args()
     fast = rec([10.0, 10.1, 9.9, 10.0, 10.2, 9.8], {"gld_efficiency": (80.0, "%"),
                                                     "flop_count_dp": (100.0, "")})
@@ -462,14 +464,7 @@ def test_judge_time_and_metric_directions():
 
 
 def test_judge_with_speedup_looks_for_the_gain():
-    import raylab_results
-
-    def rec(samples, metrics=None):
-        raw = _record(samples)
-        raw["metrics"] = {"status": "ok", "values": {
-            k: {"value": v, "unit": u, "source": []} for k, (v, u) in (metrics or {}).items()}}
-        return raylab_results._record(0, raw)
-
+    rec = _judged_record
     args = _Args()
     args.speedup = True
     slow = rec([12.0, 12.1, 11.9, 12.0, 12.2, 11.8], {"gld_efficiency": (74.0, "%")})
