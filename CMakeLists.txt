@@ -88,6 +88,15 @@ endif()
 # Line tables in every CUDA object, in every build type: raylab profile --source maps PCs to
 # file:line through them, and -lineinfo leaves the SASS unchanged (unlike -G).
 add_compile_options($<$<COMPILE_LANGUAGE:CUDA>:-lineinfo>)
+# No contraction of a * b + c into one fused multiply-add in host code, whatever -march a build
+# is given: the spawning rules and the watertight triangle test depend on each product being
+# rounded on its own (mul_rn in renderers/core/precision.h, docs/model.md). With -mfma
+# (-march=native on any recent x86) GCC contracts by default, and the light-on-surface and
+# grazing-ground hard cases failed on every CPU variant and the reference. The default
+# -march=x86-64 has no FMA to contract into, so its code is the same with or without this.
+# nvcc's device code keeps --fmad=true: its decisions use mul_rn.
+add_compile_options($<$<COMPILE_LANGUAGE:CXX>:-ffp-contract=off>
+                    $<$<COMPILE_LANGUAGE:CUDA>:-Xcompiler=-ffp-contract=off>)
 if(RAYLAB_SANITIZE)
   add_compile_options($<$<COMPILE_LANGUAGE:CXX>:-fsanitize=address,undefined>
                       $<$<COMPILE_LANGUAGE:CXX>:-fno-omit-frame-pointer>)

@@ -61,8 +61,9 @@ RAYLAB_HD RAYLAB_INLINE double math_abs(double x) {
 // a * b rounded on its own, for a product whose rounding a decision depends on: nvcc contracts a
 // product and the add or subtraction that takes it into one fused multiply-add by default
 // (--fmad=true), in float and double alike, and the fma skips the product's rounding; __fmul_rn
-// and __dmul_rn are never contracted. The host build has no FMA to contract into (x86-64 without
-// -mfma; the AVX2 targets of renderers/cpu leave FMA out), so its plain product is the same.
+// and __dmul_rn are never contracted. On the host the plain product is kept whole by
+// -ffp-contract=off (CMakeLists.txt), which a build with -mfma (-march=native) needs: GCC
+// contracts there by default.
 RAYLAB_HD RAYLAB_INLINE float mul_rn(float a, float b) {
 #ifdef __CUDA_ARCH__
   return __fmul_rn(a, b);
