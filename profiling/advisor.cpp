@@ -650,7 +650,7 @@ std::optional<uint32_t> kernel_feature_set(const std::string& mangled) {
   for (size_t at = mangled.find("ILj"); at != std::string::npos; at = mangled.find("ILj", at + 1)) {
     const size_t digits = at + 3, end = mangled.find('E', digits);
     if (end == std::string::npos || end == digits) continue;
-    if (mangled.find_first_not_of("0123456789", digits) != end) continue;
+    if (mangled.find_first_not_of("0123456789", digits) != end || end - digits > 10) continue;
     const unsigned long long v = std::stoull(mangled.substr(digits, end - digits));
     if (v == kAllFeatures) return kAllFeatures;
     for (uint32_t set : kSpecialisedFeatureSets)

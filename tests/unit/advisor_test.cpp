@@ -344,6 +344,7 @@ TEST(Advisor, AKernelsFeatureSetIsReadOffItsMangledName) {
   EXPECT_EQ(kernel_feature_set("_Z10render_bvhILj357ELi4EEvv"), kSpheresMirrors);
   EXPECT_EQ(kernel_feature_set("_Z10render_bvhILj358ELi4EEvv"), std::nullopt);  // not a set
   EXPECT_EQ(kernel_feature_set("_Z15render_baselinev"), std::nullopt);
+  EXPECT_EQ(kernel_feature_set("_Z1fILj123456789012345678901EEvv"), std::nullopt);  // too long
 }
 
 TEST(Advisor, APairThatSpecialisesTheKernelFixesTheUnneededFeatures) {
