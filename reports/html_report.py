@@ -142,6 +142,7 @@ def _header_rows(results: Results) -> list[tuple[str, str]]:
                                f"MHz, memory {start.get('memory_mhz', '?')} \u2192 "
                                f"{end.get('memory_mhz', '?')} MHz"
                                + (", THROTTLED" if clocks.get("throttled") else "")))
+    rows.append(("Timing", _timing_method(results)))
     rows.append(("Build", f"raylab {build.get('version', '?')}, commit "
                           f"{build.get('git_commit', '?')}, {build.get('build_type', '?')}, "
                           f"{build.get('compiler', '?')} {build.get('cxx_flags', '')}".strip()))
@@ -159,6 +160,26 @@ def _header_rows(results: Results) -> list[tuple[str, str]]:
                      if isinstance(f.get("ppd"), (int, float)) else
                      f"{f.get('package', 'flip-evaluator')} {f.get('version', '?')}"))
     return rows
+
+
+def _timing_method(results: Results) -> str:
+    """How the frames were timed: the spec's stopping rule, and whether the variants of a
+    setting took turns (repetitions.interleave) or ran one point after another."""
+    spec = (results.header.get("experiment") or {}).get("spec") or {}
+    reps = spec.get("repetitions") if isinstance(spec, dict) else None
+    if isinstance(reps, (int, float)):
+        rule = f"1 warm-up, then {int(reps)} runs a point"
+    elif isinstance(reps, dict):
+        rule = (f"{reps.get('warmup_runs', 1)} warm-up, then {reps.get('min_runs', 5)} to "
+                f"{reps.get('max_runs', 1000)} runs a point until the noise is at most "
+                f"{100 * float(reps.get('target_rel_noise', 0.05)):g}% (at least "
+                f"{float(reps.get('min_time_s', 0.5)):g} s measured, at most "
+                f"{float(reps.get('max_time_s', 60)):g} s)")
+    else:
+        rule = "the default stopping rule"
+    interleaved = isinstance(reps, dict) and reps.get("interleave") is True
+    return rule + ("; the variants of each setting took their frames in turns"
+                   if interleaved else "; one point after another")
 
 
 def _run_line(results: Results, n_anomalies: int, has_gallery: bool) -> str:

@@ -740,3 +740,18 @@ def test_html_summary_gives_the_fastest_variants_own_error_where_all_agree(tmp_p
     assert f"Error of {best}" in text and "the same for every variant" in text
     lo = html_report.units.sig(min(own))
     assert f"<b>{lo}" in text
+
+
+def test_the_header_says_how_the_frames_were_timed():
+    res = load("sweeps.json")
+    spec = res.header.setdefault("experiment", {}).setdefault("spec", {})
+    spec["repetitions"] = {"warmup_runs": 2, "min_runs": 5, "max_runs": 50, "min_time_s": 1,
+                           "target_rel_noise": 0.02, "max_time_s": 30}
+    rows = dict(html_report._header_rows(res))
+    assert rows["Timing"] == ("2 warm-up, then 5 to 50 runs a point until the noise is at most "
+                              "2% (at least 1 s measured, at most 30 s); one point after another")
+    spec["repetitions"]["interleave"] = True
+    assert dict(html_report._header_rows(res))["Timing"].endswith(
+        "the variants of each setting took their frames in turns")
+    spec["repetitions"] = 10
+    assert dict(html_report._header_rows(res))["Timing"].startswith("1 warm-up, then 10 runs")
