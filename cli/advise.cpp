@@ -29,6 +29,7 @@ struct AdviseOptions {
   std::string json_file;
   std::string fixed_by;
   std::string times_file;
+  std::string times_after_file;         // the after variant's times from a run of its own (a knob)
   std::vector<std::string> sass_files;  // cuobjdump -sass or nvdisasm -g listings, or binaries
   std::string annotated_file;           // the profile with the listing's counters, written back
   size_t top = 10;
@@ -230,11 +231,17 @@ void run_advise(const AdviseOptions& o) {
     p.after_variant = after_doc.value("variant", "");
     if (!o.times_file.empty()) {
       const nlohmann::json results = read_json(o.times_file);
+      const std::string& after_file =
+          o.times_after_file.empty() ? o.times_file : o.times_after_file;
+      const nlohmann::json after_results =
+          o.times_after_file.empty() ? results : read_json(after_file);
       p.before_ms = kernel_ms(results, p.before_variant, o.times_file);
-      p.after_ms = kernel_ms(results, p.after_variant, o.times_file);
-      if (!p.before_ms || !p.after_ms)
+      if (!p.before_ms)
         throw UsageError(o.times_file + ": no ok record with a kernel time for " +
-                         (p.before_ms ? p.after_variant : p.before_variant));
+                         p.before_variant);
+      p.after_ms = kernel_ms(after_results, p.after_variant, after_file);
+      if (!p.after_ms)
+        throw UsageError(after_file + ": no ok record with a kernel time for " + p.after_variant);
       p.measured_gain = 1 - *p.after_ms / *p.before_ms;
     }
     std::printf("\n%s", format_pair(p).c_str());
@@ -283,9 +290,14 @@ const CommandRegistrar kAdvise{
                       "--sass: also write the profile with the listing's counters to FILE");
       cmd->add_option("--times", o->times_file,
                       "--fixed-by: a results file (raylab run) with both variants' kernel times");
+      cmd->add_option("--times-after", o->times_after_file,
+                      "--times: the after variant's kernel time from this results file instead "
+                      "(the same variant run with a knob, e.g. RAYLAB_BVH_MIN_BLOCKS=6)");
       cmd->callback([o] {
         if (!o->times_file.empty() && o->fixed_by.empty())
           throw UsageError("--times needs --fixed-by AFTER.json");
+        if (!o->times_after_file.empty() && o->times_file.empty())
+          throw UsageError("--times-after needs --times BEFORE.json");
         run_advise(*o);
       });
     }};

@@ -33,6 +33,9 @@
 #                    cuda-shared (source-profiles has the other four), cuda-bvh against
 #                    cuda-bvh-general at 1 spp too, and experiments/specs/advisor-pairs.json (the
 #                    six variants' kernel times): what raylab advise is checked against
+#   advisor-minblocks the change docs/fast-variants.md predicts (RAYLAB_BVH_MIN_BLOCKS=6 on
+#                    cuda-bvh, about 18% faster): both kernels' times and source profiles, then
+#                    raylab advise BEFORE --fixed-by AFTER --times --times-after --sass $bin
 #   source-orders    raylab profile --source --calibration under each order of the collector's
 #                    passes (SOURCE_ORDERS, RAYLAB_SOURCE_PASS_ORDER): which pass breaks which
 #   source-smoke     the raylab target alone (no tests), then raylab profile --source
@@ -166,6 +169,19 @@ run_step() {  # name, directory for its logs
       "$bin" profile --source "${paper[@]}" --spp 1 --variant cuda-bvh --against cuda-bvh-general \
         --top 25 --json "$dir/source-cuda-bvh-1spp.json" || rc=1
       return $rc ;;
+    advisor-minblocks) ensure_raylab "$dir" || return 1
+      local paper=(--scene scenes/paper-benchmark.json --width 1280 --height 720 --depth 5)
+      paper_point_spec cuda-bvh >"$dir/minblocks-spec.json"
+      "$bin" run "$dir/minblocks-spec.json" -o "$dir/times-default.json" --force &&
+        RAYLAB_BVH_MIN_BLOCKS=6 "$bin" run "$dir/minblocks-spec.json" \
+          -o "$dir/times-minblocks6.json" --force || return 1
+      "$bin" profile --source "${paper[@]}" --spp 5 --variant cuda-bvh \
+        --json "$dir/source-cuda-bvh.json" >"$dir/profile-default.log" 2>&1
+      RAYLAB_BVH_MIN_BLOCKS=6 "$bin" profile --source "${paper[@]}" --spp 5 --variant cuda-bvh \
+        --json "$dir/source-minblocks6.json" >"$dir/profile-minblocks6.log" 2>&1
+      "$bin" advise "$dir/source-cuda-bvh.json" --fixed-by "$dir/source-minblocks6.json" \
+        --times "$dir/times-default.json" --times-after "$dir/times-minblocks6.json" \
+        --sass "$bin" --json "$dir/advise-minblocks6.json" ;;
     source-orders) ensure_raylab "$dir" || return 1
       # The calibration kernel's profile under each order of the collector's passes
       # (RAYLAB_SOURCE_PASS_ORDER): which pass leaves CUPTI unable to run which.

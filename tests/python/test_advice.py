@@ -224,6 +224,30 @@ def test_fixed_by_names_the_fixed_cause_and_sets_the_measured_gain_beside(tmp_pa
     assert p.returncode == 2 and "cuda-after" in p.stderr
 
 
+@needs_binary
+def test_times_after_takes_a_knob_runs_time_of_the_same_variant(tmp_path, advised):
+    # A change tried as a knob (RAYLAB_BVH_MIN_BLOCKS=6) is the same variant in a second
+    # results file: --times-after gives the after kernel's time from it.
+    tmp, prof, _, _ = advised
+    after = with_launch(load(PROFILE))
+    (tmp_path / "after.json").write_text(json.dumps(after))
+    results = load(os.path.join(DATA, "table2.json"))
+    rec = copy.deepcopy(next(r for r in results["records"] if r["status"] == "ok"))
+    rec["params"]["variant"] = prof["variant"]
+    for name, ms in (("before", 10.0), ("knob", 7.5)):
+        rec["timing"]["kernel_ms_stats"] = {"median": ms}
+        (tmp_path / f"{name}.json").write_text(json.dumps({**results, "records": [rec]}))
+    p = raylab("advise", tmp / "profile.json", "--fixed-by", tmp_path / "after.json", "--times",
+               tmp_path / "before.json", "--times-after", tmp_path / "knob.json", "--json",
+               tmp_path / "pair.json")
+    assert p.returncode == 0, p.stderr
+    pair = load(tmp_path / "pair.json")["pair"]
+    assert pair["before_ms"] == 10.0 and pair["after_ms"] == 7.5
+    assert pair["measured_gain"] == pytest.approx(0.25)
+    p = raylab("advise", tmp / "profile.json", "--times-after", tmp_path / "knob.json")
+    assert p.returncode == 2 and "--times-after needs --times" in p.stderr
+
+
 # ---------------------------------------------------------------------------------------------
 # The reports
 
