@@ -2,6 +2,7 @@
 
 #include <poll.h>
 
+#include <algorithm>
 #include <chrono>
 #include <csignal>
 #include <cstdlib>
@@ -45,9 +46,12 @@ struct Slot {
   std::string cuda_visible;
   std::unique_ptr<WorkerProcess> process;
   bool ready = false;
-  json ready_info;                  // the worker's "ready" message
-  std::string fatal;                // why the worker said it cannot serve, or why we stopped it
-  std::optional<size_t> in_flight;  // plan index of the point it runs
+  json ready_info;    // the worker's "ready" message
+  std::string fatal;  // why the worker said it cannot serve, or why we stopped it
+  // Plan indices of the points it runs: one, or a group taking turns (repetitions.interleave),
+  // whose records come back in this order.
+  std::deque<size_t> in_flight;
+  size_t group_size = 0;
   Clock::time_point started;
   int deaths_in_a_row = 0;
   bool retired = false;
@@ -93,10 +97,15 @@ class Coordinator {
       slots_.push_back(std::move(host));
     }
     std::vector<int> lane_of(plan.points.size(), kGpuQueue);
-    for (size_t i = 0; i < plan.points.size(); ++i) {
+    for (size_t i = 0; i < plan.points.size(); ++i)
       if (!options.cpu_stands_in_for_gpu && !is_cuda_variant(plan.points[i].variant))
         lane_of[i] = kHostQueue;
-      if (!plan.done[i]) queues_[lane_of[i]].push_back(i);
+    // A group that takes turns stays on one worker; its CPU and GPU points are two groups.
+    for (const std::vector<size_t>& group : run_groups(spec, plan)) {
+      std::vector<size_t> by_lane[2];
+      for (size_t i : group) by_lane[lane_of[i]].push_back(i);
+      for (int q : {kGpuQueue, kHostQueue})
+        if (!by_lane[q].empty()) queues_[q].push_back(std::move(by_lane[q]));
     }
     progress_ = std::make_unique<RunProgress>(spec, plan, lane_of,
                                               std::vector<int>{int(options.devices.size()), 1});
@@ -131,7 +140,7 @@ class Coordinator {
     stopping_ = true;
     summary_.interrupted = true;
     for (Slot& s : slots_)
-      if (s.process && s.in_flight) s.process->signal(SIGTERM);
+      if (s.process && !s.in_flight.empty()) s.process->signal(SIGTERM);
   }
 
   // Starts a worker where there is work for it; hands an idle worker its next point; lets a
@@ -139,22 +148,28 @@ class Coordinator {
   void feed_workers() {
     for (Slot& s : slots_) {
       if (s.retired) continue;
-      std::deque<size_t>& queue = queues_[s.queue];
+      std::deque<std::vector<size_t>>& queue = queues_[s.queue];
       if (!s.process) {
         if (!stopping_ && !queue.empty()) start(s);
         continue;
       }
-      if (!s.ready || s.in_flight) continue;
+      if (!s.ready || !s.in_flight.empty()) continue;
       if (stopping_ || queue.empty()) {
         s.process->close_input();
         continue;
       }
-      size_t i = queue.front();
-      if (!s.process->send_line(plan_.points[i].id)) continue;  // it died: its EOF comes next
+      const std::vector<size_t>& group = queue.front();
+      // One point is its id; a group is a JSON array of ids (an id never starts with '[').
+      json ids = json::array();
+      for (size_t i : group) ids.push_back(plan_.points[i].id);
+      const std::string line = group.size() == 1 ? plan_.points[group[0]].id : ids.dump();
+      if (!s.process->send_line(line)) continue;  // it died: its EOF comes next
+      s.in_flight.assign(group.begin(), group.end());
+      s.group_size = group.size();
       queue.pop_front();
-      s.in_flight = i;
       s.started = Clock::now();
-      if (events_.point_started) events_.point_started(progress_->starting(i, s.name));
+      for (size_t i : s.in_flight)
+        if (events_.point_started) events_.point_started(progress_->starting(i, s.name));
     }
   }
 
@@ -173,12 +188,16 @@ class Coordinator {
       bool served = false;
       for (const Slot& s : slots_) served = served || (s.queue == q && !s.retired);
       if (served) continue;
-      for (size_t i : queues_[q]) progress_->dropped(i);
-      summary_.not_run += queues_[q].size();
+      size_t points = 0;
+      for (const std::vector<size_t>& group : queues_[q])
+        for (size_t i : group) {
+          progress_->dropped(i);
+          ++points;
+        }
+      summary_.not_run += points;
       std::string what = q == kGpuQueue ? "GPU" : "host";
-      std::string reason = std::to_string(queues_[q].size()) + " " + what +
-                           " point(s) not run: no " + what + " worker is left (" +
-                           retired_reasons_[q] + ")";
+      std::string reason = std::to_string(points) + " " + what + " point(s) not run: no " + what +
+                           " worker is left (" + retired_reasons_[q] + ")";
       summary_.not_run_reason += (summary_.not_run_reason.empty() ? "" : "; ") + reason;
       queues_[q].clear();
     }
@@ -217,15 +236,15 @@ class Coordinator {
       if (events_.note)
         events_.note(s.name + ": " + (value.is_string() ? value.get<std::string>() : value.dump()));
     } else if (kind == "record") {
-      if (!s.in_flight || !value.is_object() ||
-          value.value("id", "") != plan_.points[*s.in_flight].id)
+      if (s.in_flight.empty() || !value.is_object() ||
+          value.value("id", "") != plan_.points[s.in_flight.front()].id)
         return bad("a record for another point");
       json record = value;
       record["worker"] = worker_json(s);
       append(s, record);
       s.deaths_in_a_row = 0;
     } else if (kind == "interrupted") {
-      s.in_flight.reset();  // dropped, as a one-process run drops the point it was on
+      s.in_flight.clear();  // dropped, as a one-process run drops the points it was on
     } else if (kind == "fatal") {
       s.fatal = value.is_string() ? value.get<std::string>() : value.dump();
     } else {
@@ -248,12 +267,14 @@ class Coordinator {
   }
 
   void append(Slot& s, const json& record) {
-    size_t i = *s.in_flight;
-    s.in_flight.reset();
+    size_t i = s.in_flight.front();
+    s.in_flight.pop_front();
     writer_.append(record);
     ++summary_.ran;
     if (record.value("status", "") == "failed") ++summary_.failed;
-    double seconds = std::chrono::duration<double>(Clock::now() - s.started).count();
+    // A group's points ran together: each is given its share of the group's time.
+    double seconds = std::chrono::duration<double>(Clock::now() - s.started).count() /
+                     double(std::max<size_t>(1, s.group_size));
     Progress p = progress_->finished(i, seconds, s.name);
     if (events_.point_finished) events_.point_finished(p, record);
   }
@@ -266,10 +287,10 @@ class Coordinator {
     std::string how = s.process->wait_exit();
     s.process.reset();
     std::string who = s.worker_name() + " (pid " + std::to_string(pid) + ") ";
-    bool expected =
-        s.ready && !s.in_flight && s.fatal.empty() && (stopping_ || queues_[s.queue].empty());
-    if (s.in_flight) {
-      const Point& p = plan_.points[*s.in_flight];
+    bool expected = s.ready && s.in_flight.empty() && s.fatal.empty() &&
+                    (stopping_ || queues_[s.queue].empty());
+    while (!s.in_flight.empty()) {
+      const Point& p = plan_.points[s.in_flight.front()];
       json record = empty_record(spec_, p);
       record["status"] = "failed";
       record["error"] =
@@ -307,7 +328,7 @@ class Coordinator {
   const ProgressEvents& events_;
   ResultsWriter& writer_;
   std::vector<Slot> slots_;
-  std::deque<size_t> queues_[2];
+  std::deque<std::vector<size_t>> queues_[2];  // each entry: one point, or a group (in turns)
   std::string retired_reasons_[2];
   std::unique_ptr<RunProgress> progress_;
   RunSummary summary_;

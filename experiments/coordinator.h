@@ -3,7 +3,9 @@
 // - One worker per CUDA device, started with CUDA_VISIBLE_DEVICES naming that device alone
 //   (worker_devices.h), so each sees its GPU as device 0. Points of CUDA variants go to them
 //   from one shared queue, in plan order, one point at a time: a worker that finishes takes
-//   the next point, so a slow point holds up only its own GPU.
+//   the next point, so a slow point holds up only its own GPU. With repetitions.interleave a
+//   group of points that take turns (runner.h, run_groups) goes to one worker as one entry:
+//   its GPU points to a device worker, its CPU points to the host worker.
 // - Points of CPU variants (and of variants this build lacks, which fail at once) go to one
 //   host worker and so run one at a time: two CPU points timed at once would share the cores
 //   and slow each other down. They do run while the GPU workers run; those mostly wait on

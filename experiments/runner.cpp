@@ -98,10 +98,6 @@ Plan make_plan(const ExperimentSpec& spec, const RunOptions& options) {
       plan.warnings.push_back("reference variant '" + v +
                               "' is not in this build: its error will not be measured");
 
-  if (spec.repetitions.interleave && !options.devices.empty())
-    plan.warnings.push_back(
-        "repetitions.interleave: each worker runs its points one after the other (the points "
-        "that take turns must run in one process)");
   if (options.resume && !options.results_path.empty() && results_exist(options.results_path)) {
     ResultsFile previous = read_results(options.results_path);
     plan.previous_header = previous.header;
@@ -139,6 +135,24 @@ Plan make_plan(const ExperimentSpec& spec, const RunOptions& options) {
   return plan;
 }
 
+std::vector<std::vector<size_t>> run_groups(const ExperimentSpec& spec, const Plan& plan) {
+  std::vector<std::vector<size_t>> groups;
+  std::map<std::string, size_t> by_settings;
+  for (size_t i = 0; i < plan.points.size(); ++i) {
+    if (plan.done[i]) continue;
+    if (!spec.repetitions.interleave) {
+      groups.push_back({i});
+      continue;
+    }
+    json params = plan.points[i].params(spec);
+    params.erase("variant");
+    auto [it, fresh] = by_settings.try_emplace(params.dump(), groups.size());
+    if (fresh) groups.emplace_back();
+    groups[it->second].push_back(i);
+  }
+  return groups;
+}
+
 json make_results_header(const ExperimentSpec& spec) {
   json gpus = gpu_info_json();
   return {{"schema", "raylab-results"},
@@ -158,27 +172,6 @@ json make_results_header(const ExperimentSpec& spec) {
 }
 
 namespace {
-
-// The points still to run, as the groups that run together: with repetitions.interleave the
-// points that share everything but the variant (in the order of their first point, so a
-// scene's points stay together), else each point alone.
-std::vector<std::vector<size_t>> run_groups(const ExperimentSpec& spec, const Plan& plan) {
-  std::vector<std::vector<size_t>> groups;
-  std::map<std::string, size_t> by_settings;
-  for (size_t i = 0; i < plan.points.size(); ++i) {
-    if (plan.done[i]) continue;
-    if (!spec.repetitions.interleave) {
-      groups.push_back({i});
-      continue;
-    }
-    json params = plan.points[i].params(spec);
-    params.erase("variant");
-    auto [it, fresh] = by_settings.try_emplace(params.dump(), groups.size());
-    if (fresh) groups.emplace_back();
-    groups[it->second].push_back(i);
-  }
-  return groups;
-}
 
 // Every point in this process, one after the other, or a group's points in turns.
 RunSummary run_points_here(const ExperimentSpec& spec, const Plan& plan, const RunOptions& options,

@@ -59,6 +59,11 @@ struct Plan {
 // the results being resumed were started as another shard.
 Plan make_plan(const ExperimentSpec& spec, const RunOptions& options);
 
+// The plan's points still to run, as the groups that run together: with
+// repetitions.interleave the points that share everything but the variant (in the order of
+// their first point, so a scene's points stay together), else each point alone.
+std::vector<std::vector<size_t>> run_groups(const ExperimentSpec& spec, const Plan& plan);
+
 struct Progress {
   size_t done = 0;  // points finished in this plan (including those resumed)
   size_t total = 0;

@@ -7,6 +7,7 @@
 #include <map>
 #include <nlohmann/json.hpp>
 #include <stdexcept>
+#include <vector>
 
 #include "experiments/point_runner.h"
 #include "experiments/spec.h"
@@ -98,18 +99,40 @@ int serve_points(const WorkerArgs& args) {
                      args.stop_requested, [&channel](const std::string& text) {
                        channel.write({{"note", text}});
                      });
-  std::string id;
-  while (channel.read_line(id)) {
-    auto it = points.find(id);
-    if (it == points.end()) {
-      channel.write({{"fatal", "worker: no point " + id + " in " + args.spec_path}});
-      return 1;
+  // Each line: a point's id, or a JSON array of the ids of a group that takes turns
+  // (repetitions.interleave), whose records go back in its order.
+  std::string line;
+  while (channel.read_line(line)) {
+    std::vector<std::string> ids = {line};
+    if (!line.empty() && line.front() == '[') {
+      json group = json::parse(line, nullptr, /*allow_exceptions=*/false);
+      if (!group.is_array() || group.empty()) {
+        channel.write({{"fatal", "worker: an unreadable group of points: " + line.substr(0, 200)}});
+        return 1;
+      }
+      ids.clear();
+      for (const json& id : group)
+        ids.push_back(id.is_string() ? id.get<std::string>() : id.dump());
     }
-    if (kill_on && *kill_on && id_matches_pattern(id, kill_on)) ::raise(SIGKILL);
+    std::vector<const Point*> group;
+    for (const std::string& id : ids) {
+      auto it = points.find(id);
+      if (it == points.end()) {
+        channel.write({{"fatal", "worker: no point " + id + " in " + args.spec_path}});
+        return 1;
+      }
+      if (kill_on && *kill_on && id_matches_pattern(id, kill_on)) ::raise(SIGKILL);
+      group.push_back(&it->second);
+    }
     try {
-      channel.write({{"record", runner.run(it->second)}});
+      if (group.size() == 1) {
+        channel.write({{"record", runner.run(*group[0])}});
+      } else {
+        for (const json& record : runner.run_interleaved(group))
+          channel.write({{"record", record}});
+      }
     } catch (const PointInterrupted&) {
-      channel.write({{"interrupted", id}});
+      channel.write({{"interrupted", ids.front()}});
       return 130;
     }
   }

@@ -5,6 +5,7 @@
 #include <gtest/gtest.h>
 #include <signal.h>
 
+#include <algorithm>
 #include <filesystem>
 #include <fstream>
 #include <map>
@@ -93,6 +94,47 @@ TEST_F(WorkersTest, TwoWorkersRunTheSameSweepAsOneProcess) {
   EXPECT_EQ(pids_by_device[1].size(), 1u);
   EXPECT_NE(*pids_by_device[0].begin(), *pids_by_device[1].begin());
   EXPECT_NE(log().find(" on GPU 1 "), std::string::npos) << log();
+}
+
+TEST_F(WorkersTest, AnInterleavedGroupRunsOnOneWorkerInTurns) {
+  // repetitions.interleave with two workers: each setting's variants go to one worker as a
+  // group and take their frames in turns there; the sweep is the one-process sweep.
+  std::string spec = write_spec("i.json", R"({"name": "interleave-workers",
+    "scenes": [{"generator": "paper-random", "name": "tiny", "spheres": [10, 20]}],
+    "axes": {"variant": ["cpu-baseline", "cpu-omp"], "resolution": "32x18", "spp": [1, 2],
+             "depth": 3},
+    "repetitions": {"warmup_runs": 1, "min_runs": 3, "max_runs": 3, "min_time_s": 0,
+                    "target_rel_noise": 1, "max_time_s": 30, "interleave": true},
+    "references": false})");
+  std::multiset<std::string> expected = single_process_ids(spec);
+  ASSERT_EQ(expected.size(), 8u);
+  std::string results = (dir_ / "iw.json").string();
+  ASSERT_EQ(run({"run", spec, "-o", results, "--devices", "0,1"}, kStandIn), 0) << log();
+  ResultsFile f = read_results(results);
+  EXPECT_EQ(ids(f.records), expected);
+  // Per setting: the worker's pid and the frames' starts with their variant.
+  std::map<std::string, std::set<int>> pids;
+  std::map<std::string, std::vector<std::pair<double, std::string>>> starts;
+  for (const json& r : f.records) {
+    SCOPED_TRACE(r["id"].get<std::string>());
+    ASSERT_EQ(r["status"], "ok") << r["error"];
+    const std::string variant = r["params"]["variant"];
+    std::string setting = r["id"].get<std::string>();
+    setting.replace(setting.find("variant=" + variant), 8 + variant.size(), "variant=*");
+    pids[setting].insert(r["worker"]["pid"].get<int>());
+    EXPECT_EQ(r["timing"]["interleaved_with"].size(), 1u);
+    for (double t : r["timing"]["run_start_s"].get<std::vector<double>>())
+      starts[setting].push_back({t, variant});
+  }
+  ASSERT_EQ(starts.size(), 4u);
+  for (auto& [setting, frames] : starts) {
+    SCOPED_TRACE(setting);
+    EXPECT_EQ(pids[setting].size(), 1u) << "a group ran on more than one worker";
+    std::sort(frames.begin(), frames.end());
+    ASSERT_EQ(frames.size(), 6u);
+    for (size_t k = 1; k < 3; ++k)
+      for (size_t v = 0; v < 2; ++v) EXPECT_EQ(frames[2 * k + v].second, frames[v].second);
+  }
 }
 
 TEST_F(WorkersTest, AKilledWorkerLosesOnlyItsPointWhichResumeRetries) {
