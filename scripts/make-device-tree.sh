@@ -3,13 +3,16 @@
 # (git archive, no uncommitted edits), its .prebuilt/ (scripts/make-device-prebuilt.sh run in a
 # worktree of that commit, so the binary is that commit's too) and .device-debs/. Carry
 # .device-tree alone and start the command with `cd .device-tree &&`: the device then measures
-# exactly the commit named, whatever else the checkout holds at the time.
-# Usage: scripts/make-device-tree.sh [COMMIT] [--tests]   (COMMIT defaults to HEAD)
+# exactly the commit named, whatever else the checkout holds at the time. --history adds the
+# repository's history as .bench-git/raylab.bundle (about 3 MB), which the steps that build
+# other commits need (bench-table2, bisect-iterative, bisect-specialisation): the device gets
+# the checkout's files, not its .git.
+# Usage: scripts/make-device-tree.sh [COMMIT] [--tests] [--history]   (COMMIT defaults to HEAD)
 set -euo pipefail
 cd "$(dirname "$0")/.."
-commit=HEAD tests=()
+commit=HEAD tests=() history=0
 for a in "$@"; do
-  case $a in --tests) tests=(--tests) ;; *) commit=$a ;; esac
+  case $a in --tests) tests=(--tests) ;; --history) history=1 ;; *) commit=$a ;; esac
 done
 sha=$(git rev-parse --short=12 "$commit^{commit}")
 work=${RAYLAB_DEVICE_WORKTREE:-$HOME/.cache/raylab/device-worktree}
@@ -26,5 +29,9 @@ mkdir .device-tree
 git archive "$sha" | tar -x -C .device-tree
 cp -r "$work/.prebuilt" .device-tree/.prebuilt
 cp -r .device-debs .device-tree/.device-debs
+if [ "$history" = 1 ]; then
+  mkdir -p .device-tree/.bench-git
+  git bundle create -q .device-tree/.bench-git/raylab.bundle --all
+fi
 echo "make-device-tree: .device-tree holds $sha ($(du -sm .device-tree | cut -f1) MB): carry" \
   ".device-tree, run 'cd .device-tree && RAYLAB_GIT_COMMIT=$sha scripts/device-session.sh ...'"
