@@ -142,6 +142,17 @@ void print_dry_run(const ExperimentSpec& spec, const Plan& plan) {
                 format_duration(plan.estimate_s[i]).c_str(), plan.points[i].id.c_str());
   std::printf("estimated time: %s for %zu points to run (rough model; see experiments/README.md)\n",
               format_duration(plan.remaining_estimate_s()).c_str(), plan.remaining());
+  if (spec.repetitions.interleave) {
+    size_t groups = 0, together = 0;
+    for (const std::vector<size_t>& g : run_groups(spec, plan)) {
+      ++groups;
+      if (g.size() > 1) together += g.size();
+    }
+    std::printf(
+        "interleaved: %zu of them take their frames in turns with the other variants of "
+        "their setting (%zu groups in all)\n",
+        together, groups);
+  }
 }
 
 // The worker side: the protocol on the original stdout, everything else printed (by a

@@ -223,6 +223,10 @@ TEST_F(RunTest, InterleavedVariantsTakeTheirFramesInTurns) {
     "repetitions": {"warmup_runs": 1, "min_runs": 4, "max_runs": 4, "min_time_s": 0,
                     "target_rel_noise": 1, "max_time_s": 30, "interleave": true},
     "references": false})");
+  ASSERT_EQ(run({"run", spec, "--dry-run"}), 0) << log();
+  EXPECT_NE(log().find("interleaved: 12 of them take their frames in turns"), std::string::npos)
+      << log();
+  EXPECT_NE(log().find("(4 groups in all)"), std::string::npos) << log();
   std::string results = (dir_ / "i.out.json").string();
   ASSERT_EQ(run({"run", spec, "-o", results}), 0) << log();
   ResultsFile f = read_results(results);
