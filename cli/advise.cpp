@@ -98,7 +98,8 @@ struct SassInput {
 };
 
 // One --sass file: a text listing as cuobjdump -sass or nvdisasm -g prints it, or a binary,
-// object or cubin, listed with cuobjdump (and nvdisasm for the lines, where it is installed).
+// object or cubin, disassembled once (disassemble_sass: nvdisasm -g for the opcodes and the
+// lines where it is installed, else cuobjdump -sass for the opcodes).
 void read_sass(const std::string& file, SassInput& into) {
   std::ifstream in(file, std::ios::binary);
   if (!in) throw UsageError("--sass: cannot read " + file);
@@ -109,27 +110,24 @@ void read_sass(const std::string& file, SassInput& into) {
       head.find('\0') == std::string::npos &&
       (head.find("Function :") != std::string::npos ||
        head.find("code for sm_") != std::string::npos || head.find(".text.") != std::string::npos);
-  std::string listing;
+  SassListing functions;
+  SassLineCounts counts;
   if (text) {
     in.clear();
     in.seekg(0);
-    listing.assign(std::istreambuf_iterator<char>(in), {});
-  } else if (std::string e = run_cuobjdump_sass(file, listing); !e.empty()) {
-    throw std::runtime_error("--sass: " + e);
+    const std::string listing(std::istreambuf_iterator<char>(in), {});
+    std::istringstream opcodes(listing), lines(listing);
+    functions = parse_cuobjdump_sass(opcodes);
+    counts = parse_sass_line_info(lines);
+  } else {
+    std::string no_lines;
+    if (std::string e = disassemble_sass(file, functions, counts, &no_lines); !e.empty())
+      throw std::runtime_error("--sass: " + e);
+    if (!no_lines.empty())
+      into.notes.push_back("--sass " + file + ": no line information (" + no_lines + ")");
   }
-  std::istringstream stream(listing);
-  SassListing functions = parse_cuobjdump_sass(stream);
   if (functions.empty()) throw UsageError("--sass: " + file + " lists no function's SASS");
   into.listing.merge(functions);
-  std::string lines_text;
-  if (text) {
-    lines_text = std::move(listing);
-  } else if (std::string e = run_nvdisasm_line_info(file, lines_text); !e.empty()) {
-    into.notes.push_back("--sass " + file + ": no line information (" + e + ")");
-    return;
-  }
-  std::istringstream lines(lines_text);
-  SassLineCounts counts = parse_sass_line_info(lines);
   for (auto& [function, per_line] : counts)
     if (!per_line.empty()) into.line_info.emplace(function, std::move(per_line));
 }

@@ -18,7 +18,6 @@
 #include "profiling/source_collector.h"
 #include "profiling/source_profile.h"
 #include "renderers/registry.h"
-#include "renderers/scene/scene.h"
 #include "renderers/scene/scene_json.h"
 
 namespace raylab::cli {
@@ -144,24 +143,12 @@ nlohmann::json profile_variant(const VariantInfo& info, const Scene& scene,
   options.scene_features = scene.features();
   nlohmann::json parts =
       collect_source_profile([&] { renderer->render(image); }, options, build_source_root());
-  nlohmann::json doc = {
-      {"schema", "raylab-source-profile"},
-      {"schema_version", 1},
-      {"variant", info.name},
-      {"scene", o.scene_file},
-      {"scene_features",
-       {{"mask", scene.features()}, {"description", describe_features(scene.features())}}},
-      {"settings",
-       {{"width", image.width},
-        {"height", image.height},
-        {"spp", o.settings.spp},
-        {"depth", o.settings.max_depth},
-        {"seed", o.settings.seed}}},
-      {"settings_summary", settings_summary(o.settings, image)},
-      {"gpu", gpus.devices.empty() ? "" : gpus.devices.front().name},
-      {"git_commit", build_info().git_commit},
-      {"source_root", build_source_root()},
-      {"kernel_choice", renderer->prepare_stats().kernel}};
+  nlohmann::json doc = source_profile_header(
+      {info.name, o.scene_file, scene.features(), image.width, image.height, o.settings.spp,
+       o.settings.max_depth, o.settings.seed, gpus.devices.empty() ? "" : gpus.devices.front().name,
+       build_source_root(), renderer->prepare_stats().kernel});
+  doc["settings_summary"] = settings_summary(o.settings, image);
+  doc["git_commit"] = build_info().git_commit;
   doc.update(parts);
   return doc;
 }

@@ -15,6 +15,7 @@
 #include "profiling/metrics_collector.h"
 #include "profiling/nvtx.h"
 #include "profiling/source_collector.h"
+#include "profiling/source_profile.h"
 #include "renderers/core/image_compare.h"
 #include "renderers/core/image_io.h"
 #include "renderers/core/stopwatch.h"
@@ -116,7 +117,7 @@ bool stop_requested(const PointContext& ctx) {
 // The point's source-level profile, written beside the results; its path (or why there is
 // none) goes into the record. A failure here fails neither the point nor the sweep.
 void record_source_profile(const Point& p, const PointContext& ctx, bool cuda, Renderer& renderer,
-                           json& rec) {
+                           uint32_t scene_features, json& rec) {
   if (!cuda) {
     rec["source_profile"] = nullptr;
     rec["source_profile_error"] = "CPU variant: source-level profiling reads CUDA kernels";
@@ -126,23 +127,15 @@ void record_source_profile(const Point& p, const PointContext& ctx, bool cuda, R
     Image scratch;
     SourceCollectOptions options;
     options.pixels = uint64_t(p.settings.width) * p.settings.height;  // 0 when the camera's
+    options.scene_features = scene_features;
     json doc =
         collect_source_profile([&] { renderer.render(scratch); }, options, build_source_root());
     const bool usable = doc["sass"]["status"] == "ok" || doc["sampling"]["status"] == "ok";
-    json header = {{"schema", "raylab-source-profile"},
-                   {"schema_version", 1},
-                   {"variant", p.variant},
-                   {"scene", ctx.spec.scenes.at(p.scene_index).name},
-                   {"point", p.id},
-                   {"settings",
-                    {{"width", scratch.width},
-                     {"height", scratch.height},
-                     {"spp", p.settings.spp},
-                     {"depth", p.settings.max_depth},
-                     {"seed", p.settings.seed}}},
-                   {"gpu", ctx.gpu_name},
-                   {"source_root", build_source_root()},
-                   {"kernel_choice", renderer.prepare_stats().kernel}};
+    json header = source_profile_header(
+        {p.variant, ctx.spec.scenes.at(p.scene_index).name, scene_features, scratch.width,
+         scratch.height, p.settings.spp, p.settings.max_depth, p.settings.seed, ctx.gpu_name,
+         build_source_root(), renderer.prepare_stats().kernel});
+    header["point"] = p.id;
     header.update(doc);
     namespace fs = std::filesystem;
     fs::create_directories(ctx.source_dir);
@@ -179,13 +172,18 @@ void stall_if_asked(const Point& p, const PointContext& ctx) {
 // phase fails the point, not the run: its record says why and keeps the runs it has.
 class PointExecution {
  public:
-  // `own_clock`: the stopping rule's time is this point's own frames (warm-ups and measured),
-  // not the time since it began, which under interleaving holds the other points' frames too.
-  PointExecution(const Point& p, PointContext& ctx, bool own_clock)
+  // Alone, or, with `group_start`, in a group that takes turns with the variants
+  // `interleaved_with`: then the stopping rule's time is this point's own frames (warm-ups and
+  // measured), not the time since it began, which holds the other points' frames too, and
+  // each measured frame's start is recorded from `group_start`.
+  PointExecution(const Point& p, PointContext& ctx,
+                 std::optional<Clock::time_point> group_start = std::nullopt,
+                 std::vector<std::string> interleaved_with = {})
       : p_(p),
         ctx_(ctx),
         rule_(ctx.spec.repetitions),
-        own_clock_(own_clock),
+        group_start_(group_start),
+        interleaved_with_(std::move(interleaved_with)),
         rec_(empty_record(ctx.spec, p)) {}
 
   bool measuring() const { return measuring_; }
@@ -263,7 +261,7 @@ class PointExecution {
     rec_["error"] = one_line(why);
   }
 
-  double elapsed_s() const { return own_clock_ ? own_ms_ / 1000 : ms_since(point_start_) / 1000; }
+  double elapsed_s() const { return group_start_ ? own_ms_ / 1000 : ms_since(point_start_) / 1000; }
 
   double render_once(bool measured) {
     if (stop_requested(ctx_)) throw PointInterrupted{};
@@ -337,7 +335,8 @@ class PointExecution {
       }
     }
 
-    if (ctx_.spec.source_profile) record_source_profile(p_, ctx_, cuda_, *renderer_, rec_);
+    if (ctx_.spec.source_profile)
+      record_source_profile(p_, ctx_, cuda_, *renderer_, scene_->features(), rec_);
 
     std::vector<std::string> reference_errors;
     auto measure_error = [&](const char* field, const ReferenceImage& ref) {
@@ -378,17 +377,12 @@ class PointExecution {
     }
   }
 
- public:
-  // Under interleaving: the other variants that took turns with it, and when the group began
-  // (each measured frame's start is recorded from it).
-  std::vector<std::string> interleaved_with_;
-  std::optional<Clock::time_point> group_start_;
-
  private:
   const Point& p_;
   PointContext& ctx_;
   const StoppingRule& rule_;
-  const bool own_clock_;
+  const std::optional<Clock::time_point> group_start_;
+  const std::vector<std::string> interleaved_with_;
   json rec_;
   bool cuda_ = false, measuring_ = false;
   const Scene* scene_ = nullptr;
@@ -404,7 +398,7 @@ class PointExecution {
 
 json run_point(const Point& p, PointContext& ctx) {
   NvtxRange range("point " + p.label(ctx.spec));
-  PointExecution run(p, ctx, /*own_clock=*/false);
+  PointExecution run(p, ctx);
   run.begin();
   while (run.measuring()) run.measure_once();
   return run.finish();
@@ -418,10 +412,10 @@ std::vector<json> run_points_interleaved(const std::vector<const Point*>& points
   std::vector<std::unique_ptr<PointExecution>> runs;
   const Clock::time_point group_start = Clock::now();
   for (const Point* p : points) {
-    runs.push_back(std::make_unique<PointExecution>(*p, ctx, /*own_clock=*/true));
-    runs.back()->group_start_ = group_start;
+    std::vector<std::string> others;
     for (const Point* other : points)
-      if (other != p) runs.back()->interleaved_with_.push_back(other->variant);
+      if (other != p) others.push_back(other->variant);
+    runs.push_back(std::make_unique<PointExecution>(*p, ctx, group_start, std::move(others)));
   }
   for (size_t i = 0; i < runs.size(); ++i) {
     NvtxRange range("point " + points[i]->label(ctx.spec) + " begin");

@@ -497,7 +497,8 @@ void unneeded_features(const KernelSourceProfile& k, const AdviseContext& ctx,
         describe_features(needed) + " has on each line (raylab advise --sass BINARY, nvdisasm)";
     return;
   }
-  if (!ctx.line_info->count(canonical_function_name(target))) {
+  const FunctionLineCounts* specialised = function_line_counts(*ctx.line_info, target);
+  if (!specialised) {
     not_evaluated["unneeded-features"] =
         "the SASS given lacks " + target + ", the kernel compiled for " + describe_features(needed);
     return;
@@ -506,15 +507,14 @@ void unneeded_features(const KernelSourceProfile& k, const AdviseContext& ctx,
   c.finding.cause = "unneeded-features";
   c.finding.kernel = k.name;
   double extra_inst = 0;
-  uint64_t executed_total = 0, kept_total = 0;
+  uint64_t executed_total = 0;
   for (size_t i = 0; i < k.lines.size(); ++i) {
     const LineProfile& l = k.lines[i];
     if (l.pc_inst.empty()) continue;
     uint32_t executed = 0;
     for (uint64_t n : l.pc_inst) executed += n > 0;
-    const uint32_t kept = line_instructions(*ctx.line_info, target, l.file, l.line).value_or(0);
+    const uint32_t kept = line_instructions(*specialised, l.file, l.line);
     executed_total += executed;
-    kept_total += std::min(kept, executed);
     if (executed <= kept) continue;
     // The specialised kernel has at most `kept` instructions here, so at least the rest of the
     // line's executed ones, and their share of its samples, go.

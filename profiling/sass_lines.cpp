@@ -5,6 +5,7 @@
 #include <cctype>
 #include <filesystem>
 #include <regex>
+#include <sstream>
 #include <system_error>
 #include <vector>
 
@@ -32,7 +33,7 @@ SassLineCounts parse_sass_line_info(std::istream& in) {
   static const std::regex file_line(R"re(//## File "([^"]+)", line (\d+))re");
   static const std::regex instruction(R"(^\s*/\*[0-9a-fA-F]+\*/\s+[^;]*;)");
   SassLineCounts counts;
-  std::map<std::pair<std::string, uint32_t>, uint32_t>* current = nullptr;
+  FunctionLineCounts* current = nullptr;
   std::pair<std::string, uint32_t> where;
   bool placed = false;
   std::smatch m;
@@ -65,14 +66,25 @@ bool same_file(const std::string& a, const std::string& b) {
 
 }  // namespace
 
-std::optional<uint32_t> line_instructions(const SassLineCounts& counts, const std::string& function,
-                                          const std::string& file, uint32_t line) {
+const FunctionLineCounts* function_line_counts(const SassLineCounts& counts,
+                                               const std::string& function) {
   auto f = counts.find(canonical_function_name(function));
-  if (f == counts.end()) return std::nullopt;
+  return f == counts.end() ? nullptr : &f->second;
+}
+
+uint32_t line_instructions(const FunctionLineCounts& counts, const std::string& file,
+                           uint32_t line) {
   uint32_t n = 0;
-  for (const auto& [where, count] : f->second)
+  for (const auto& [where, count] : counts)
     if (where.second == line && same_file(where.first, file)) n += count;
   return n;
+}
+
+std::optional<uint32_t> line_instructions(const SassLineCounts& counts, const std::string& function,
+                                          const std::string& file, uint32_t line) {
+  const FunctionLineCounts* f = function_line_counts(counts, function);
+  if (!f) return std::nullopt;
+  return line_instructions(*f, file, line);
 }
 
 std::string run_nvdisasm_line_info(const std::string& file, std::string& text) {
@@ -118,6 +130,23 @@ std::string run_nvdisasm_line_info(const std::string& file, std::string& text) {
   if (!folder.empty()) fs::remove_all(folder, ec);
   if (error.empty() && cubins.empty()) error = file + " holds no cubin";
   return error;
+}
+
+std::string disassemble_sass(const std::string& file, SassListing& listing, SassLineCounts& lines,
+                             std::string* no_lines) {
+  std::string text;
+  const std::string why = run_nvdisasm_line_info(file, text);
+  if (why.empty()) {
+    std::istringstream opcodes(text), per_line(text);
+    listing.merge(parse_cuobjdump_sass(opcodes));
+    lines.merge(parse_sass_line_info(per_line));
+    return "";
+  }
+  if (no_lines) *no_lines = why;
+  if (std::string e = run_cuobjdump_sass(file, text); !e.empty()) return e;
+  std::istringstream opcodes(text);
+  listing.merge(parse_cuobjdump_sass(opcodes));
+  return "";
 }
 
 }  // namespace raylab

@@ -15,6 +15,8 @@
 #include <string_view>
 #include <utility>
 
+#include "profiling/sass_listing.h"
+
 namespace raylab {
 
 // A mangled name with its anonymous namespaces' hashes zeroed: `_GLOBAL__N__d32385f6_` differs
@@ -22,13 +24,22 @@ namespace raylab {
 // the profiled functions by this form.
 std::string canonical_function_name(std::string_view mangled);
 
-// Function (canonical) -> (file as nvdisasm prints it, line) -> instructions.
-using SassLineCounts = std::map<std::string, std::map<std::pair<std::string, uint32_t>, uint32_t>>;
+// One function's instructions by (file as nvdisasm prints it, line).
+using FunctionLineCounts = std::map<std::pair<std::string, uint32_t>, uint32_t>;
+// Function (canonical) -> its instructions per line.
+using SassLineCounts = std::map<std::string, FunctionLineCounts>;
 SassLineCounts parse_sass_line_info(std::istream& in);
 
-// The instructions `function` has on `file`:`line`, where `file` is a profile's path (relative
-// to the source root, or absolute) and the listing's paths are the compiler's: they match when
-// one is a suffix of the other at a '/'. nullopt when the listing lacks the function.
+// The function's counts (its mangled name in any build's form), or nullptr when the listing
+// lacks it.
+const FunctionLineCounts* function_line_counts(const SassLineCounts& counts,
+                                               const std::string& function);
+// The instructions on `file`:`line`, where `file` is a profile's path (relative to the source
+// root, or absolute) and the listing's paths are the compiler's: they match when one is a
+// suffix of the other at a '/'.
+uint32_t line_instructions(const FunctionLineCounts& counts, const std::string& file,
+                           uint32_t line);
+// The same for a function by name; nullopt when the listing lacks the function.
 std::optional<uint32_t> line_instructions(const SassLineCounts& counts, const std::string& function,
                                           const std::string& file, uint32_t line);
 
@@ -37,5 +48,13 @@ std::optional<uint32_t> line_instructions(const SassLineCounts& counts, const st
 // `text`; "" or why it could not run. nvdisasm is RAYLAB_NVDISASM, else on PATH, else the
 // toolkit's; cuobjdump as run_cuobjdump_sass finds it.
 std::string run_nvdisasm_line_info(const std::string& file, std::string& text);
+
+// The SASS of FILE (an executable, object, fatbin or cubin), disassembled once: by nvdisasm -g
+// where it is installed, whose listing gives both each instruction's opcode (`listing`, as
+// parse_cuobjdump_sass reads it) and each line's instructions (`lines`); else by cuobjdump
+// -sass, the opcodes alone, with why there are no lines in `*no_lines`. "" or why neither
+// could run.
+std::string disassemble_sass(const std::string& file, SassListing& listing, SassLineCounts& lines,
+                             std::string* no_lines = nullptr);
 
 }  // namespace raylab

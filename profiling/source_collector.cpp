@@ -15,7 +15,6 @@
 #include <mutex>
 #include <optional>
 #include <set>
-#include <sstream>
 #include <stdexcept>
 #include <tuple>
 #include <utility>
@@ -904,10 +903,10 @@ std::string kernel_level_counters(const std::function<void()>& work,
   return names.empty() ? "the range profiler supports none of the SASS counters" : "";
 }
 
-// Each profiled kernel's cubin through cuobjdump -sass, its listing added to the kernels; and
-// through nvdisasm -g where it is installed, each function's instructions per line into
-// `line_info` (the advisor's unneeded-features cause: the specialised kernels of the same
-// module are in the same cubin).
+// Each profiled kernel's cubin disassembled once (disassemble_sass: nvdisasm -g, else cuobjdump
+// -sass), its listing added to the kernels, and each function's instructions per line into
+// `line_info` where nvdisasm gave them (the advisor's unneeded-features cause: the specialised
+// kernels of the same module are in the same cubin).
 nlohmann::json list_captured_cubins(nlohmann::json& kernels, SassLineCounts& line_info) {
   std::set<uint64_t> crcs;
   for (const nlohmann::json& k : kernels) crcs.insert(k.value("cubin_crc", uint64_t(0)));
@@ -924,17 +923,10 @@ nlohmann::json list_captured_cubins(nlohmann::json& kernels, SassLineCounts& lin
       out.write(reinterpret_cast<const char*>(cubin->data()),
                 static_cast<std::streamsize>(cubin->size()));
     }
-    std::string text, lines;
-    error = run_cuobjdump_sass(file.string(), text);
-    if (error.empty() && run_nvdisasm_line_info(file.string(), lines).empty()) {
-      std::istringstream in(lines);
-      line_info.merge(parse_sass_line_info(in));
-    }
+    error = disassemble_sass(file.string(), listing, line_info);
     std::error_code ec;
     std::filesystem::remove(file, ec);
     if (!error.empty()) break;
-    std::istringstream in(text);
-    listing.merge(parse_cuobjdump_sass(in));
   }
   if (!error.empty()) return unavailable_part(error);
   return listing_part(annotate_with_listing(kernels, listing), "the captured cubins");

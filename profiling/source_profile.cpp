@@ -10,6 +10,7 @@
 #include <tuple>
 
 #include "profiling/activity_trace.h"
+#include "renderers/scene/scene.h"
 
 namespace raylab {
 namespace {
@@ -541,6 +542,24 @@ nlohmann::json check_against_kernel_level(
     }
   }
   return rows;
+}
+
+nlohmann::json source_profile_header(const SourceProfileSubject& s) {
+  return {{"schema", "raylab-source-profile"},
+          {"schema_version", 1},
+          {"variant", s.variant},
+          {"scene", s.scene},
+          {"scene_features",
+           {{"mask", s.scene_features}, {"description", describe_features(s.scene_features)}}},
+          {"settings",
+           {{"width", s.width},
+            {"height", s.height},
+            {"spp", s.spp},
+            {"depth", s.depth},
+            {"seed", s.seed}}},
+          {"gpu", s.gpu},
+          {"source_root", s.source_root},
+          {"kernel_choice", s.kernel_choice}};
 }
 
 }  // namespace raylab

@@ -138,4 +138,17 @@ nlohmann::json check_against_kernel_level(
     const std::vector<KernelSourceProfile>& kernels,
     const std::map<std::string, std::map<std::string, double>>& kernel_level, bool& ok);
 
+// What a source-profile document was taken of, for its opening fields.
+struct SourceProfileSubject {
+  std::string variant, scene;                          // the scene's file or its name in a spec
+  uint32_t scene_features = 0;                         // renderers/core/features.h
+  uint32_t width = 0, height = 0, spp = 0, depth = 0;  // as rendered
+  uint64_t seed = 0;
+  std::string gpu, source_root, kernel_choice;
+};
+// The fields every source-profile document opens with (docs/results-schema.md): the schema,
+// the variant, the scene and the features it uses, the settings, the GPU, the source root and
+// the kernel the renderer chose. Its writers add their own (a point's id, a summary line).
+nlohmann::json source_profile_header(const SourceProfileSubject& s);
+
 }  // namespace raylab
