@@ -15,6 +15,7 @@
 
 #include "cli/command.h"
 #include "cli/profile_source.h"
+#include "experiments/worker_process.h"
 #include "profiling/advisor.h"
 #include "profiling/sass_lines.h"
 #include "profiling/sass_listing.h"
@@ -194,10 +195,8 @@ void run_advise(const AdviseOptions& o) {
   }
   if (o.sass_files.empty() && !o.source.variant.empty()) {
     // Profiled just now by this binary: its own SASS gives the lines, where nvdisasm is found.
-    std::error_code ec;
-    const std::string self = std::filesystem::read_symlink("/proc/self/exe", ec).string();
     std::string text;
-    if (!ec && run_nvdisasm_line_info(self, text).empty()) {
+    if (run_nvdisasm_line_info(current_executable(), text).empty()) {
       std::istringstream lines(text);
       sass.line_info = parse_sass_line_info(lines);
     }

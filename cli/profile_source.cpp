@@ -11,6 +11,7 @@
 #include "cli/child_process.h"
 #include "cli/command.h"
 #include "experiments/environment.h"
+#include "experiments/worker_process.h"
 #include "profiling/advisor.h"
 #include "profiling/gpu_devices.h"
 #include "profiling/nvtx.h"
@@ -186,10 +187,7 @@ std::string sibling(const std::string& json_file, const std::string& suffix) {
 // `json_file`. Exit 1 (its check failed) still leaves the profile; anything else is an error.
 nlohmann::json profile_in_own_process(const std::string& variant, const SourceProfileOptions& o,
                                       const std::string& json_file) {
-  std::error_code ec;
-  const std::filesystem::path self = std::filesystem::read_symlink("/proc/self/exe", ec);
-  if (ec) throw std::runtime_error("cannot find raylab's own binary: " + ec.message());
-  std::vector<std::string> words = {self.string(),
+  std::vector<std::string> words = {current_executable(),
                                     "profile",
                                     "--source",
                                     "--scene",
@@ -211,6 +209,7 @@ nlohmann::json profile_in_own_process(const std::string& variant, const SourcePr
   if (o.sampling_period_log2)
     words.insert(words.end(), {"--sampling-period", std::to_string(o.sampling_period_log2)});
   if (!o.sampling) words.push_back("--no-sampling");
+  std::error_code ec;
   std::filesystem::remove(json_file, ec);
   const int code = run_child(std::move(words)).status();
   if ((code != 0 && code != 1) || !std::filesystem::exists(json_file))
