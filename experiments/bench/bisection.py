@@ -60,7 +60,7 @@ STATE_SCHEMA = "raylab-bisect"
 def judge(args, good_rec: raylab_results.Record, rec: raylab_results.Record) -> dict:
     """The verdict on one commit's record against GOOD's: bad, good or skip, and why."""
     point = tables.describe_point(rec.params) or rec.id
-    speedup = getattr(args, "speedup", False)
+    speedup = args.speedup
     if not rec.ok:
         return {"verdict": "skip", "why": f"the point failed: {rec.error}"}
     if args.metric:
@@ -135,7 +135,7 @@ class Bisect:
                       "only": args.only, "threshold": args.threshold, "metric": args.metric,
                       "direction": args.direction, "time": args.time, "alpha": args.alpha,
                       "rounds": args.rounds, "preset": args.preset, "candidates": candidates,
-                      "speedup": bool(getattr(args, "speedup", False)), "steps": []}
+                      "speedup": bool(args.speedup), "steps": []}
 
     # State -------------------------------------------------------------------------------
 
@@ -279,7 +279,7 @@ class Bisect:
         return 0
 
     def what(self) -> str:
-        speedup = getattr(self.args, "speedup", False)
+        speedup = self.args.speedup
         if self.args.metric:
             return f"{'more' if speedup else 'less'} efficient ({self.args.metric})"
         return "faster" if speedup else "slower"
@@ -288,7 +288,7 @@ class Bisect:
         lines = [f"# raylab bench --bisect {self.good.short}..{self.bad.short}", "",
                  f"Point `{' '.join(self.args.only)}`, {self.args.time} time"
                  f"{', metric ' + self.args.metric if self.args.metric else ''}"
-                 f"{', looking for a speed-up' if getattr(self.args, 'speedup', False) else ''}"
+                 f"{', looking for a speed-up' if self.args.speedup else ''}"
                  f", threshold "
                  f"{units.sig(self.args.threshold)}, {self.args.rounds} rounds per step, "
                  f"{len(self.candidates)} commits after GOOD (first parents).", "",
