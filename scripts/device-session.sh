@@ -129,8 +129,9 @@ run_step() {  # name, directory for its logs
       ctest -L gpu -R "Calibration|EveryCatalogMetric" --output-on-failure ;;
     profiler-tests) ensure_built "$dir" && cd build/gpu &&
       ctest -L gpu -R "Profiling|CollectorFailures|PaperFindings" --output-on-failure ;;
-    sanitize) ensure_built "$dir" && scripts/sanitize-gpu.sh "$bin" ;;
-    validate) ensure_built "$dir" && OUT=$dir TIMING_RUNS=${TIMING_RUNS:-5} \
+    # Both need the raylab binary alone: the carried one where it runs, so no build here.
+    sanitize) ensure_raylab "$dir" && scripts/sanitize-gpu.sh "$bin" ;;
+    validate) ensure_raylab "$dir" && OUT=$dir TIMING_RUNS=${TIMING_RUNS:-5} \
                 scripts/validate-metrics.sh "$bin" ;;
     sweep-spheres) ensure_built "$dir" &&
       "$bin" run experiments/specs/sweep-spheres.json --only variant=cuda-bvh \
