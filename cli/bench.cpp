@@ -24,10 +24,10 @@ struct BenchOptions {
   std::string spec, output, preset = "default", target = "raylab", cache_dir, repo, budget, metric,
                             time = "wall";
   std::vector<std::string> refs, bisect, only;
-  int rounds = 2, jobs = 0;
+  int rounds = 2, jobs = 0, build_levels = 2;
   double threshold = 5, alpha = 0.05;
   bool higher_is_better = false, lower_is_better = false, speedup = false, resume = false,
-       force = false;
+       force = false, build_only = false;
 };
 
 std::string number(double v) {
@@ -62,6 +62,8 @@ std::vector<std::string> script_args(const BenchOptions& o) {
   if (!o.budget.empty()) a.insert(a.end(), {"--budget", o.budget});
   if (o.resume) a.push_back("--resume");
   if (o.force) a.push_back("--force");
+  if (o.build_only)
+    a.insert(a.end(), {"--build-only", "--build-levels", std::to_string(o.build_levels)});
   a.insert(a.end(), {"--", o.spec});
   return a;
 }
@@ -139,12 +141,25 @@ const CommandRegistrar kBench{
       auto* resume = cmd->add_flag("--resume", o->resume,
                                    "Continue the bench in DIR (runs already there are kept)");
       cmd->add_flag("--force", o->force, "Start over in DIR")->excludes(resume);
+      // The builds can run while the GPU does other work: the measuring command later finds
+      // them in the cache.
+      cmd->add_flag("--build-only", o->build_only,
+                    "Build what the bench (its --ref commits) or the bisect (GOOD, BAD and the "
+                    "commits of its first --build-levels steps) would measure, into the cache, "
+                    "and measure nothing. Exit 0 built, 1 a build failed, 2 bad input");
+      cmd->add_option("--build-levels", o->build_levels,
+                      "--build-only --bisect: the search's first N steps after BAD, both "
+                      "verdicts of each (2^N - 1 commits)")
+          ->check(CLI::NonNegativeNumber)
+          ->capture_default_str();
       cmd->callback([o] {
-        if (o->bisect.empty() && o->refs.size() < 2)
+        if (o->build_only && o->bisect.empty() && o->refs.empty())
+          throw UsageError("bench: --build-only needs --ref (or --bisect GOOD BAD)");
+        if (!o->build_only && o->bisect.empty() && o->refs.size() < 2)
           throw UsageError("bench: give at least two --ref (or --bisect GOOD BAD)");
         if (o->speedup && o->bisect.empty())
           throw UsageError("bench: --speedup is for --bisect GOOD BAD");
-        if (o->bisect.empty() && o->output.empty())
+        if (!o->build_only && o->bisect.empty() && o->output.empty())
           throw UsageError("bench: give the output folder with -o DIR");
         std::signal(SIGINT, wait_for_script);
         int code = run_python_script("experiments/bench", script_args(*o));

@@ -55,6 +55,8 @@
 #                    can use)
 #   demo             scripts/demo.sh on the gpu preset's build (quick-gpu.json and its report): the
 #                    report's Markdown, its HTML size and the first screen's summary come back
+#   bench-prebuild   starts the builds of bench-table2 and bisect-iterative in the background
+#                    (raylab bench --build-only, nice), for GPU-only steps to run beside them
 #   bench-table2     raylab bench of paper-table2's CUDA rows at two commits, before and after
 #                    the pinned framebuffer download (BENCH_BEFORE, BENCH_AFTER); docs/bench.md
 #   bisect-iterative raylab bench --bisect of cuda-iterative's kernel time from the first H100
@@ -223,11 +225,29 @@ run_step() {  # name, directory for its logs
         RAYLAB_DEMO_BIN=$prebuilt scripts/demo.sh || return 1
       cp out/quick-gpu.json "$dir"/ && cp out/report/*.md "$dir"/ &&
         cp out/report/report.html "$dir"/ ;;
+    bench-prebuild) ensure_raylab "$dir" && bench_repo 0a9792b || return 1
+      # The builds bench-table2 and bisect-iterative will measure, in the background and under
+      # nice, while the GPU steps after this one run (their CPU work keeps its priority; the CPU
+      # variants' timings should not run beside it). setsid: it outlives this step and this
+      # call while the machine is held. The later steps find the builds in the cache, or wait
+      # on the cache's lock for one still being built.
+      paper_point_spec cuda-iterative >/tmp/raylab-prebuild-spec.json
+      setsid nice -n 19 bash -c "
+        '$bin' bench experiments/specs/paper-table2.json --ref '${BENCH_BEFORE:-c796f8b}' \
+          --ref '${BENCH_AFTER:-0a9792b}' --preset gpu --repo '$repo' --build-only
+        '$bin' bench --bisect '${BISECT_GOOD:-dcdf9f5}' '${BISECT_BAD:-a6d9560}' \
+          /tmp/raylab-prebuild-spec.json --only variant=cuda-iterative --preset gpu \
+          --repo '$repo' --build-only --build-levels '${PREBUILD_LEVELS:-2}'
+        echo \"bench-prebuild: done \$(date +%T)\"" </dev/null >/tmp/raylab-bench-prebuild.log 2>&1 &
+      echo "bench-prebuild: building in the background from $(date +%T)" \
+        "(/tmp/raylab-bench-prebuild.log; the bench steps print it)" ;;
     bench-table2) ensure_raylab "$dir" && bench_repo 0a9792b || return 1
+      prebuild_log "$dir"
       "$bin" bench experiments/specs/paper-table2.json --only 'variant=cuda-*' \
         --ref "${BENCH_BEFORE:-c796f8b}" --ref "${BENCH_AFTER:-0a9792b}" --preset gpu \
         --repo "$repo" -o "$dir/bench-table2" --force ;;
     bisect-iterative) ensure_raylab "$dir" && bench_repo a6d9560 || return 1
+      prebuild_log "$dir"
       paper_point_spec cuda-iterative >"$dir/bisect-iterative-spec.json"
       # Outside $dir, so that a step cut off at its limit resumes in the next call while the
       # machine (and its build cache) is still held.
@@ -321,6 +341,13 @@ paper_point_spec() {  # variant
 SPEC
 }
 
+# What bench-prebuild's background builds have done so far (a copy beside the step's logs).
+prebuild_log() {
+  [ -f /tmp/raylab-bench-prebuild.log ] || return 0
+  cp /tmp/raylab-bench-prebuild.log "$1/bench-prebuild.log"
+  echo "bench-prebuild so far:"; grep -v '^\[' /tmp/raylab-bench-prebuild.log | tail -n 12
+}
+
 bench_repo() {
   repo=/tmp/raylab-bench-repo
   git -C "$repo" rev-parse --verify -q "$1^{commit}" >/dev/null 2>&1 && return 0
@@ -337,7 +364,7 @@ bench_repo() {
 }
 
 export bin prebuilt
-export -f run_step ensure_built ensure_raylab bench_repo
+export -f run_step ensure_built ensure_raylab bench_repo prebuild_log paper_point_spec
 summary=()
 for arg in "$@"; do
   name=${arg%%:*}

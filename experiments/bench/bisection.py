@@ -111,6 +111,29 @@ def judge(args, good_rec: raylab_results.Record, rec: raylab_results.Record) -> 
                    "good_ms": tr.base, "ms": tr.cur, "change_pct": tr.change_pct}
 
 
+def midpoint(lo: int, hi: int) -> int:
+    """The search's next pick between a good index lo (-1: GOOD) and a bad one hi, when no
+    commit between them is skipped."""
+    return (lo + hi) // 2
+
+
+def first_picks(n: int, levels: int) -> list[int]:
+    """The candidate indices the search can measure in its first `levels` steps after BAD, for
+    every outcome of each and no commit skipped (2^levels - 1 at most): what --build-only builds
+    ahead of a bisect."""
+    picks: list[int] = []
+    frontier = [(-1, n - 1)]
+    for _ in range(levels):
+        nxt = []
+        for lo, hi in frontier:
+            if hi - lo > 1:
+                mid = midpoint(lo, hi)
+                picks.append(mid)
+                nxt += [(mid, hi), (lo, mid)]   # mid good, mid bad
+        frontier = nxt
+    return picks
+
+
 def load_state(path: str) -> dict | None:
     try:
         with open(path, encoding="utf-8") as f:
@@ -255,7 +278,7 @@ class Bisect:
                          if verdicts.get(self.candidates[i], {}).get("verdict") != "skip"]
                 if not open_:
                     break
-                mid = (lo + hi) // 2
+                mid = midpoint(lo, hi)
                 pick = min(open_, key=lambda i: (abs(i - mid), i))
                 self.measure(self.candidates[pick], progress)
         except (KeyboardInterrupt, Interrupted):
@@ -304,9 +327,9 @@ class Bisect:
         print(text)
 
 
-def bisect_command(args) -> int:
-    stop = steps.Stop()
-    stop.install()
+def resolve(args) -> tuple[str, Ref, Ref, list[str], str]:
+    """The bisect's repository, GOOD, BAD, candidates (oldest first, BAD last) and spec path;
+    raises BenchError on bad input, before anything is built."""
     repo = builds.find_repo(args.repo or os.getcwd())
     if args.ref:
         raise BenchError("--bisect takes GOOD and BAD, not --ref")
@@ -338,6 +361,13 @@ def bisect_command(args) -> int:
     spec = os.path.abspath(args.spec)
     if not os.path.isfile(spec):
         raise BenchError(f"{args.spec}: no such spec file")
+    return repo, good, bad, candidates, spec
+
+
+def bisect_command(args) -> int:
+    stop = steps.Stop()
+    stop.install()
+    repo, good, bad, candidates, spec = resolve(args)
     binary = steps.caller_binary(args.raylab)
     caller_points = steps.caller_plan(binary, spec, args.only)
     if binary and len(caller_points) != 1:

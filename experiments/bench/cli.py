@@ -3,6 +3,8 @@
   raylab bench SPEC --ref A --ref B [--ref C ...] -o DIR [--only PATTERN]... [--rounds 2]
                [--preset default] [--target raylab] [--cache-dir DIR] [--repo DIR] [--jobs N]
                [--budget FILE] [--alpha 0.05] [--time wall|kernel] [--resume | --force]
+  raylab bench (SPEC --ref A --ref B ... | --bisect GOOD BAD SPEC --only POINT) --build-only
+               [--build-levels 2]: the builds alone, in the cache (prebuild.py)
   raylab bench --bisect GOOD BAD SPEC --only POINT [--threshold 5] [--metric NAME
                [--higher-is-better | --lower-is-better]] [--speedup] [-o DIR] [same options]
 
@@ -21,7 +23,7 @@ import sys
 import compare
 import raylab_results
 
-from . import bisection, compare_refs
+from . import bisection, compare_refs, prebuild
 from .builds import BenchError
 
 
@@ -54,6 +56,12 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--time", choices=("wall", "kernel"), default="wall")
     p.add_argument("--resume", action="store_true")
     p.add_argument("--force", action="store_true")
+    p.add_argument("--build-only", action="store_true",
+                   help="build what the bench or bisect would measure, in the cache; measure "
+                   "nothing")
+    p.add_argument("--build-levels", type=int, default=2,
+                   help="--build-only --bisect: the search's first N steps after BAD, both "
+                   "verdicts of each (default 2)")
     p.add_argument("--raylab", help="the calling raylab binary (plans the spec up front)")
     return p
 
@@ -65,6 +73,8 @@ def main(argv: list[str]) -> int:
             raise BenchError("--alpha must be between 0 and 1")
         if args.resume and args.force:
             raise BenchError("--resume and --force exclude each other")
+        if args.build_only:
+            return prebuild.build_only_command(args)
         if args.bisect:
             return bisection.bisect_command(args)
         if args.speedup:

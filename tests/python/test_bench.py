@@ -312,6 +312,24 @@ def test_dirty_tree_refused_for_bisect_and_measured_as_worktree(history):
         git(h.repo, "checkout", "-q", "bench-test")
 
 
+def test_build_only_fills_the_cache_and_measures_nothing(history):
+    h, c = history, history.commits
+    args = ["--bisect", c["base"], c["c3"], h.spec, "--only", "variant=cpu-baseline",
+            "--build-only", "--build-levels", "1", "--preset", "cpu", "--cache-dir", h.cache]
+    p = h.bench(*args)
+    assert p.returncode == 0
+    # GOOD, BAD, then the search's first pick after BAD: c1 of (c1, c2, c3).
+    assert [line.split()[0] for line in p.stdout.splitlines()] == \
+        [c["base"][:12], c["c3"][:12], c["c1"][:12]]
+    p = h.bench(*args)
+    assert p.returncode == 0 and p.stdout.count(" cached ") == 3
+    assert not os.path.exists(os.path.join(h.repo, f"bisect-{c['base'][:8]}-{c['c3'][:8]}"))
+    # A bench's refs; one that does not compile makes the exit 1, the other is still built.
+    p = h.bench(h.spec, "--ref", c["c1"], "--ref", "broken", "--build-only", *h.common())
+    assert p.returncode == 1
+    assert f"{c['c1'][:12]} cached" in p.stdout and "FAILED at build" in p.stdout
+
+
 def test_bad_input_exits_2_before_building(history):
     h, c = history, history.commits
     p = h.bench(h.spec, "--ref", c["base"], "--ref", "no-such-ref", "-o",
@@ -416,6 +434,18 @@ def test_search_finds_the_first_bad_commit_in_log_steps(tmp_path, monkeypatch):
         assert code == 0 and found == f"{first_bad + 1:040x}"
         assert measured[0] == 8 and len(measured) <= 1 + 4  # BAD, then log2(9) rounded up
         assert len(set(measured)) == len(measured)
+
+
+def test_first_picks_hold_every_step_the_search_can_take(tmp_path, monkeypatch):
+    # --build-only builds these ahead: whatever the verdicts, the search's first L steps after
+    # BAD are among them, and there are no more than 2^L - 1.
+    for n in (1, 2, 3, 9, 86):
+        for levels in (1, 2, 3):
+            ahead = bisection.first_picks(n, levels)
+            assert len(ahead) == len(set(ahead)) <= 2 ** levels - 1
+            for first_bad in range(n):
+                measured, _, _ = _search(tmp_path, monkeypatch, first_bad, set(), n=n)
+                assert set(measured[1:1 + levels]) <= set(ahead), (n, levels, first_bad)
 
 
 def test_search_steps_around_skipped_commits(tmp_path, monkeypatch):
