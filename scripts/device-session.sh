@@ -352,11 +352,13 @@ bench_repo() {
   repo=/tmp/raylab-bench-repo
   git -C "$repo" rev-parse --verify -q "$1^{commit}" >/dev/null 2>&1 && return 0
   rm -rf "$repo"
-  if git rev-parse --verify -q "$1^{commit}" >/dev/null 2>&1; then
-    git clone -q --no-hardlinks "$PWD" "$repo" && return 0
-  elif [ -f .bench-git/raylab.bundle ]; then
+  # The carried bundle first: this tree may sit inside another checkout (.device-tree in the
+  # device's copy), whose history is not this commit's.
+  if [ -f .bench-git/raylab.bundle ]; then
     git clone -q .bench-git/raylab.bundle "$repo" &&
       git -C "$repo" rev-parse --verify -q "$1^{commit}" >/dev/null && return 0
+  elif git rev-parse --verify -q "$1^{commit}" >/dev/null 2>&1; then
+    git clone -q --no-hardlinks "$(git rev-parse --show-toplevel)" "$repo" && return 0
   fi
   echo "device-session: no git history with $1 here: carry .bench-git/raylab.bundle" \
     "(git bundle create .bench-git/raylab.bundle --all)"
