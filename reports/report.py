@@ -89,24 +89,28 @@ def _hardware(res: raylab_results.Results) -> tuple:
     return gpus if gpus else (host.get("cpu_model"), host.get("logical_cores"))
 
 
-def find_baseline(results: raylab_results.Results) -> str | None:
+def find_baseline(results: raylab_results.Results, folder: str = BASELINES) -> str | None:
     """The results file in reports/baselines/ of the same experiment, measured on the same
-    GPU (or, without one, the same CPU model and core count): what --against auto uses."""
-    if not os.path.isdir(BASELINES) or os.path.abspath(results.path).startswith(
-            os.path.abspath(BASELINES)):
+    GPU (or, without one, the same CPU model and core count): what --against auto uses. Of
+    several (one per measured commit, say), the last measured (`environment.date`), not the
+    first by name: a commit hash in the name says nothing about which is newer."""
+    if not os.path.isdir(folder) or os.path.abspath(results.path).startswith(
+            os.path.abspath(folder)):
         return None
-    for name in sorted(os.listdir(BASELINES)):
+    found: list[tuple[str, str]] = []
+    for name in sorted(os.listdir(folder)):
         if not name.endswith(".json"):
             continue
-        path = os.path.join(BASELINES, name)
+        path = os.path.join(folder, name)
         try:
             base = raylab_results.load(path)
         except raylab_results.ResultsError:
             continue
         if base.experiment_name == results.experiment_name and \
                 _hardware(base) == _hardware(results):
-            return path
-    return None
+            found.append((str(base.environment.get("date") or ""), path))
+    # max keeps the first of equal dates: the name order decides a tie.
+    return max(found, key=lambda f: f[0])[1] if found else None
 
 
 def check_against(results, args, opts) -> tuple[object, str | None]:

@@ -506,6 +506,29 @@ def test_anomalies_name_metrics_past_the_budget_of_a_baseline(tmp_path):
     assert "regression</span>: cuda-fixed" in (out / "report.html").read_text(encoding="utf-8")
 
 
+def test_auto_baseline_is_the_last_measured_of_the_same_experiment_and_gpu(tmp_path):
+    import report
+    folder = tmp_path / "baselines"
+    folder.mkdir()
+    doc = fixture_doc()
+    cur_path = write_doc(tmp_path, doc, "cur.json")
+    # Named so that the older sorts first by name and the newer last: the date decides.
+    for name, date in (("exp-gpu-0aaaaaa.json", "2026-12-22T06:00:00Z"),
+                       ("exp-gpu-fbbbbbb.json", "2026-12-22T12:00:00Z"),
+                       ("exp-gpu-7cccccc.json", "2026-12-21T23:00:00Z")):
+        d = fixture_doc()
+        d["environment"]["date"] = date
+        (folder / name).write_text(json.dumps(d))
+    other = fixture_doc()
+    other["experiment"]["name"] = "another-experiment"
+    other["environment"]["date"] = "2027-01-01T00:00:00Z"
+    (folder / "another-gpu-9dddddd.json").write_text(json.dumps(other))
+    res = raylab_results.load(cur_path)
+    assert os.path.basename(report.find_baseline(res, str(folder))) == "exp-gpu-fbbbbbb.json"
+    (folder / "exp-gpu-fbbbbbb.json").unlink()
+    assert os.path.basename(report.find_baseline(res, str(folder))) == "exp-gpu-0aaaaaa.json"
+
+
 def test_html_without_reference_or_image_says_so(tmp_path):
     doc = fixture_doc("sweeps.json")
     doc["records"] = [r for r in doc["records"] if r["params"]["variant"] != "reference"]
