@@ -45,7 +45,7 @@ constexpr double kMinShareOfKernel = 0.01;    // of the kernel's sectors or wave
 constexpr double kDivergentShare = 0.01;      // of the kernel's branch targets
 constexpr double kDependentLoadShare = 0.03;  // of the kernel's samples, on one line
 constexpr double kFixedBelow = 0.1;           // evidence left after a fix, as a share
-constexpr double kMinorGain = 0.005;          // an estimate under this: not listed
+constexpr double kMinorGain = 0.005;          // an estimate under this: ranked last, minor
 constexpr size_t kLinesShown = 8;
 
 enum Cause : size_t {
@@ -802,7 +802,10 @@ std::string format_findings(const KernelAdvice& k, size_t top) {
   for (size_t i = 0; i < k.findings.size() && i < top; ++i) {
     const Finding& f = k.findings[i];
     if (f.minor && !minor_heading) {
-      out += "  minor findings (each under 0.5% of the kernel's samples once allocated):\n";
+      std::snprintf(buf, sizeof buf,
+                    "  minor findings (each under %g%% of the kernel's samples once allocated):\n",
+                    100 * kMinorGain);
+      out += buf;
       minor_heading = true;
     }
     std::string where = f.lines.empty() ? std::string("(kernel)")

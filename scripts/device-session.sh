@@ -107,6 +107,10 @@ if [ -x .prebuilt/raylab ]; then
   fi
 fi
 
+# The commits bench-table2 and bisect-iterative measure, which bench-prebuild builds ahead.
+table2_before=${BENCH_BEFORE:-c796f8b} table2_after=${BENCH_AFTER:-0a9792b}
+iterative_good=${BISECT_GOOD:-dcdf9f5} iterative_bad=${BISECT_BAD:-a6d9560}
+
 ensure_built() {
   # A tree configured without the tests (source-smoke, ensure_raylab) is configured again with
   # them: the steps that call this run ctest. Their steps use the tree's own raylab.
@@ -225,7 +229,7 @@ run_step() {  # name, directory for its logs
         RAYLAB_DEMO_BIN=$prebuilt scripts/demo.sh || return 1
       cp out/quick-gpu.json "$dir"/ && cp out/report/*.md "$dir"/ &&
         cp out/report/report.html "$dir"/ ;;
-    bench-prebuild) ensure_raylab "$dir" && bench_repo 0a9792b || return 1
+    bench-prebuild) ensure_raylab "$dir" && bench_repo "$table2_after" || return 1
       # The builds bench-table2 and bisect-iterative will measure, in the background and under
       # nice, while the GPU steps after this one run (their CPU work keeps its priority; the CPU
       # variants' timings should not run beside it). setsid: it outlives this step and this
@@ -233,26 +237,26 @@ run_step() {  # name, directory for its logs
       # on the cache's lock for one still being built.
       paper_point_spec cuda-iterative >/tmp/raylab-prebuild-spec.json
       setsid nice -n 19 bash -c "
-        '$bin' bench experiments/specs/paper-table2.json --ref '${BENCH_BEFORE:-c796f8b}' \
-          --ref '${BENCH_AFTER:-0a9792b}' --preset gpu --repo '$repo' --build-only
-        '$bin' bench --bisect '${BISECT_GOOD:-dcdf9f5}' '${BISECT_BAD:-a6d9560}' \
+        '$bin' bench experiments/specs/paper-table2.json --ref '$table2_before' \
+          --ref '$table2_after' --preset gpu --repo '$repo' --build-only
+        '$bin' bench --bisect '$iterative_good' '$iterative_bad' \
           /tmp/raylab-prebuild-spec.json --only variant=cuda-iterative --preset gpu \
           --repo '$repo' --build-only --build-levels '${PREBUILD_LEVELS:-2}'
         echo \"bench-prebuild: done \$(date +%T)\"" </dev/null >/tmp/raylab-bench-prebuild.log 2>&1 &
       echo "bench-prebuild: building in the background from $(date +%T)" \
         "(/tmp/raylab-bench-prebuild.log; the bench steps print it)" ;;
-    bench-table2) ensure_raylab "$dir" && bench_repo 0a9792b || return 1
+    bench-table2) ensure_raylab "$dir" && bench_repo "$table2_after" || return 1
       prebuild_log "$dir"
       "$bin" bench experiments/specs/paper-table2.json --only 'variant=cuda-*' \
-        --ref "${BENCH_BEFORE:-c796f8b}" --ref "${BENCH_AFTER:-0a9792b}" --preset gpu \
+        --ref "$table2_before" --ref "$table2_after" --preset gpu \
         --repo "$repo" -o "$dir/bench-table2" --force ;;
-    bisect-iterative) ensure_raylab "$dir" && bench_repo a6d9560 || return 1
+    bisect-iterative) ensure_raylab "$dir" && bench_repo "$iterative_bad" || return 1
       prebuild_log "$dir"
       paper_point_spec cuda-iterative >"$dir/bisect-iterative-spec.json"
       # Outside $dir, so that a step cut off at its limit resumes in the next call while the
       # machine (and its build cache) is still held.
       local bisect_dir=${BISECT_DIR:-/tmp/raylab-bisect-iterative} rc
-      "$bin" bench --bisect "${BISECT_GOOD:-dcdf9f5}" "${BISECT_BAD:-a6d9560}" \
+      "$bin" bench --bisect "$iterative_good" "$iterative_bad" \
         "$dir/bisect-iterative-spec.json" --only variant=cuda-iterative --time kernel \
         --threshold "${BISECT_THRESHOLD:-10}" --preset gpu --repo "$repo" -o "$bisect_dir"
       rc=$?
@@ -325,8 +329,6 @@ ensure_raylab() {
     >"$1/build.log" 2>&1
 }
 
-# The repository whose commits raylab bench builds: a clone (clean, as --bisect wants it) of
-# this checkout's history when it has commit $1, else of the carried bundle. Sets repo.
 # paper-table2's point on one variant for a bisect: without the reference image (the older
 # commits render it brute force in fp64) and without kept images, since the kernel time is all
 # a bisect judges.
@@ -348,6 +350,8 @@ prebuild_log() {
   echo "bench-prebuild so far:"; grep -v '^\[' /tmp/raylab-bench-prebuild.log | tail -n 12
 }
 
+# The repository whose commits raylab bench builds, with commit $1: a clone (clean, as --bisect
+# wants it) of the carried bundle, else of this checkout's history. Sets repo.
 bench_repo() {
   repo=/tmp/raylab-bench-repo
   git -C "$repo" rev-parse --verify -q "$1^{commit}" >/dev/null 2>&1 && return 0
@@ -365,7 +369,7 @@ bench_repo() {
   return 1
 }
 
-export bin prebuilt
+export bin prebuilt table2_before table2_after iterative_good iterative_bad
 export -f run_step ensure_built ensure_raylab bench_repo prebuild_log paper_point_spec
 summary=()
 for arg in "$@"; do

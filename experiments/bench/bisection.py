@@ -134,6 +134,12 @@ def first_picks(n: int, levels: int) -> list[int]:
     return picks
 
 
+def commit_ref(repo: str, commit: str) -> Ref:
+    """A candidate commit as a bench ref: what each step builds and --build-only builds ahead
+    (the same cache key)."""
+    return Ref(commit[:12], commit[:12], commit, builds.subject_of(repo, commit))
+
+
 def load_state(path: str) -> dict | None:
     try:
         with open(path, encoding="utf-8") as f:
@@ -199,7 +205,7 @@ class Bisect:
         if known:
             return known
         index = self.candidates.index(commit)
-        ref = Ref(commit[:12], commit[:12], commit, builds.subject_of(self.repo, commit))
+        ref = commit_ref(self.repo, commit)
         good = Ref(self.good.name, "good", self.good.commit, self.good.subject)
         step_dir = os.path.join(self.out_dir, "steps", f"{commit[:12]}")
         os.makedirs(step_dir, exist_ok=True)

@@ -25,10 +25,8 @@ def refs_to_build(args) -> tuple[str, list[Ref]]:
     """The repository and the refs the command would build, in the order it would need them."""
     if args.bisect:
         repo, good, bad, candidates, _ = bisection.resolve(args)
-        ahead = bisection.first_picks(len(candidates), args.build_levels)
-        picked = [Ref(c[:12], c[:12], c, builds.subject_of(repo, c))
-                  for c in (candidates[i] for i in ahead) if c != bad.commit]
-        return repo, [good, bad, *picked]
+        ahead = bisection.first_picks(len(candidates), args.build_levels)  # never BAD's index
+        return repo, [good, bad, *(bisection.commit_ref(repo, candidates[i]) for i in ahead)]
     repo = builds.find_repo(args.repo or os.getcwd())
     if not args.ref:
         raise BenchError("--build-only builds the --ref commits (or a --bisect's): give them")
@@ -47,10 +45,9 @@ def build_only_command(args) -> int:
     estimate = cache.typical_build_s() or steps.DEFAULT_BUILD_S
     progress = Progress(len(refs), estimate * len(refs))
     built = steps.build_refs(cache, refs, progress, estimate)
-    failed = [label for label, b in built.items() if not b.ok]
     for ref in refs:
         b = built[ref.label]
         state = ("cached" if b.cached else f"built in {b.duration_s:.0f} s") if b.ok else \
             f"FAILED at {b.stage}: {b.reason}"
         print(f"{ref.short} {state}  {ref.subject[:60]}")
-    return 1 if failed else 0
+    return 0 if all(b.ok for b in built.values()) else 1
